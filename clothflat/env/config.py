@@ -1,0 +1,89 @@
+"""Configuration of the cloth scene, the pick-and-place primitive and the camera."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass(frozen=True)
+class ClothConfig:
+    """Every physical and rendering parameter of the environment.
+
+    Defaults follow the MuJoCo settings measured in reference section 7; the pick-and-place numbers
+    follow the authors' primitive (reference section 1) scaled to what MuJoCo needs.
+    """
+
+    # Cloth
+    size: float = 0.3  # side of the square cloth (m)
+    resolution: int = 16  # vertices per side
+    vertex_radius: float = 0.004  # collision radius of each vertex (m)
+    mass: float = 0.05  # total cloth mass (kg)
+    young: float = 3e4  # Young's modulus of the 2-D elasticity plugin (Pa)
+    thickness: float = 1e-3  # shell thickness (m)
+    damping: float = 1e-3  # elastic damping
+    friction: float = 0.8  # sliding friction, cloth and table
+    edge_solref: tuple[float, float] = (0.004, 1.0)  # stiffness of the edge equality
+    self_collision: bool = False  # cloth-cloth contacts (needs a longer solver; off by default)
+
+    # Physics
+    timestep: float = 0.005
+    solver_iterations: int = 30
+    solver_tolerance: float = 1e-4
+    noslip_iterations: int = 2
+
+    # Pick-and-place primitive
+    picker_radius: float = 0.015  # a vertex within max(radius, grid spacing) of the pick point can be grasped
+    grasp_tie_band: float = 0.002  # vertices this close (m) to the highest candidate count as top-most
+    lift_height: float = 0.08  # height of the carry above the table (m)
+    move_speed: float = 0.8  # gripper speed while lifting, carrying and lowering (m/s)
+    release_height: float = 0.01  # height above the table at which the vertex is released (m)
+    settle_velocity: float = 0.02  # settle ends when max |qvel| falls below this (m/s) ...
+    settle_steps_still: int = 3  # ... for this many consecutive steps
+    settle_time: float = 0.3  # or after this long (s)
+    early_settle_exit: bool = True  # False waits the whole settle_time (the benchmark's baseline)
+
+    # Camera (top-down, orthographic)
+    image_size: int = 64
+    view_half_extent: float = 0.2727  # half the side of the viewed square (m): flat cloth spans +-0.55
+
+    # Episode
+    max_steps: int = 20
+
+    def __post_init__(self) -> None:
+        checks = {
+            "size": self.size > 0,
+            "resolution": self.resolution >= 3,
+            "mass": self.mass > 0,
+            "timestep": self.timestep > 0,
+            "image_size": self.image_size >= 8,
+            "view_half_extent": self.view_half_extent > 0,
+            "max_steps": self.max_steps >= 1,
+            "picker_radius": self.picker_radius > 0,
+            "move_speed": self.move_speed > 0,
+            "settle_time": self.settle_time >= 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"ClothConfig.{name}={getattr(self, name)!r} is out of range")
+
+    @property
+    def spacing(self) -> float:
+        """Distance between neighbouring vertices of the flat grid (m)."""
+        return self.size / (self.resolution - 1)
+
+    def to_dict(self) -> dict:
+        """Plain-data form, for metadata files."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "ClothConfig":
+        """Build from a dict, refusing unknown keys by name."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown ClothConfig field(s): {', '.join(unknown)}")
+        values = dict(values)
+        if "edge_solref" in values:
+            values["edge_solref"] = tuple(values["edge_solref"])
+        return cls(**values)
+

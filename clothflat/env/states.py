@@ -1,0 +1,199 @@
+"""The bank of crumpled initial states: building, tiers, the eval/dev split, versioned files."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from clothflat.env.cloth import ClothSim
+from clothflat.env.config import ClothConfig
+from clothflat.env.crumple import CrumpleConfig, crumple
+
+BANK_FORMAT_VERSION = "1.0.0"
+# The authors' tier bins on the initial NC (reference section 1); NC outside every bin is untiered (-1).
+DEFAULT_TIER_BINS: tuple[tuple[float, float], ...] = ((0.9, 1.0), (0.65, 0.85), (0.55, 0.65), (0.4, 0.45), (0.0, 0.35))
+UNTIERED = -1
+PACKAGED_EVAL = Path(__file__).parent / "banks" / "eval-v1.npz"
+
+
+def state_cache_dir() -> Path:
+    """Where built banks live: $CLOTHFLAT_HOME/states (default ~/.cache/clothflat/states)."""
+    return Path(os.environ.get("CLOTHFLAT_HOME", Path.home() / ".cache" / "clothflat")) / "states"
+
+
+def assign_tier(nc: float, bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS) -> int:
+    """Index of the first bin [lo, hi] holding `nc`, or -1."""
+    for tier, (lo, hi) in enumerate(bins):
+        if lo <= nc <= hi:
+            return tier
+    return UNTIERED
+
+
+@dataclass
+class StateBank:
+    """Resting crumpled states (vertex joint positions) with their initial NC, tier and split."""
+
+    qpos: np.ndarray  # (N, nq) float64
+    initial_nc: np.ndarray  # (N,)
+    tier: np.ndarray  # (N,) int, -1 untiered
+    is_eval: np.ndarray  # (N,) bool
+    instance: np.ndarray  # (N,) instance index in the build (its seed is derived from it)
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.qpos)
+
+    def __getitem__(self, i: int) -> dict:
+        """One state, in the form `ClothFlattenEnv.reset(options={"state": ...})` takes."""
+        return {"qpos": self.qpos[i], "instance": int(self.instance[i]), "tier": int(self.tier[i]),
+                "initial_nc": float(self.initial_nc[i])}
+
+    def subset(self, mask: np.ndarray, name: str) -> "StateBank":
+        """The states where `mask` holds, keeping the metadata."""
+        return StateBank(self.qpos[mask], self.initial_nc[mask], self.tier[mask], self.is_eval[mask],
+                         self.instance[mask], {**self.meta, "split": name})
+
+    def split(self, name: str) -> "StateBank":
+        """'eval', 'dev' or 'all'."""
+        if name == "all":
+            return self
+        if name not in ("eval", "dev"):
+            raise ValueError(f"unknown split {name!r}; choose eval, dev or all")
+        return self.subset(self.is_eval if name == "eval" else ~self.is_eval, name)
+
+    def tier_counts(self) -> dict[int, int]:
+        """Number of states per tier (-1 = untiered)."""
+        values, counts = np.unique(self.tier, return_counts=True)
+        return {int(v): int(c) for v, c in zip(values, counts)}
+
+    def content_hash(self) -> str:
+        """SHA-256 of the arrays and the parameters (not of the hash itself)."""
+        h = hashlib.sha256()
+        for a in (self.qpos, self.initial_nc, self.tier, self.is_eval, self.instance):
+            h.update(np.ascontiguousarray(a).tobytes())
+        params = {k: v for k, v in self.meta.items() if k not in ("hash", "split")}
+        h.update(json.dumps(params, sort_keys=True).encode())
+        return h.hexdigest()
+
+    def save(self, path: str | Path) -> Path:
+        """Write one compressed .npz with the parameters and the content hash."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {**self.meta, "hash": self.content_hash()}
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, qpos=self.qpos, initial_nc=self.initial_nc, tier=self.tier, is_eval=self.is_eval,
+                            instance=self.instance, meta=np.array(json.dumps(meta)))
+        os.replace(tmp, path)
+        self.meta = meta
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "StateBank":
+        """Read a bank, refusing a damaged file or one whose hash does not match its content."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no state bank at {path}")
+        try:
+            with np.load(path) as f:
+                bank = cls(f["qpos"], f["initial_nc"], f["tier"], f["is_eval"], f["instance"],
+                           json.loads(str(f["meta"])))
+        except Exception as err:  # noqa: BLE001 - any read failure means a damaged file
+            raise ValueError(f"state bank {path} is damaged or not a bank: {err}") from err
+        if bank.meta.get("hash") != bank.content_hash():
+            raise ValueError(f"state bank {path} fails its hash check (stored {bank.meta.get('hash')})")
+        return bank
+
+
+def _make_instances(args: tuple) -> list[tuple[np.ndarray, float]]:
+    """Worker: crumple the given instances; each one's RNG derives from (seed, instance)."""
+    indices, seed, cloth, crumple_cfg = args
+    sim = ClothSim(ClothConfig.from_dict(cloth))
+    out = []
+    for i in indices:
+        crumple(sim, np.random.default_rng([seed, i]), CrumpleConfig(**crumple_cfg))
+        out.append((sim.vertex_qpos(), sim.coverage() / sim.flat_coverage))
+    return out
+
+
+def build_bank(
+    count: int = 1000,
+    eval_count: int = 100,
+    seed: int = 0,
+    bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS,
+    cloth: ClothConfig | None = None,
+    crumple_config: CrumpleConfig | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> StateBank:
+    """Crumple `count` instances, assign tiers and reserve `eval_count` of them, stratified by tier."""
+    if count < 1 or not 0 <= eval_count <= count:
+        raise ValueError(f"need count >= 1 and 0 <= eval_count <= count, got count={count}, eval_count={eval_count}")
+    cloth = cloth or ClothConfig()
+    crumple_config = crumple_config or CrumpleConfig()
+    chunks = [list(range(i, min(i + 10, count))) for i in range(0, count, 10)]
+    jobs = [(c, seed, cloth.to_dict(), crumple_config.to_dict()) for c in chunks]
+    results: list[tuple[np.ndarray, float]] = []
+    bar = tqdm(total=count, desc="crumpling", unit="state", disable=not progress)
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            for part in pool.map(_make_instances, jobs):
+                results.extend(part)
+                bar.update(len(part))
+    else:
+        for job in jobs:
+            part = _make_instances(job)
+            results.extend(part)
+            bar.update(len(part))
+    bar.close()
+    nc = np.array([r[1] for r in results])
+    tier = np.array([assign_tier(x, bins) for x in nc], dtype=np.int64)
+    meta = {
+        "format_version": BANK_FORMAT_VERSION,
+        "seed": seed,
+        "count": count,
+        "eval_count": eval_count,
+        "tier_bins": [list(b) for b in bins],
+        "cloth": cloth.to_dict(),
+        "crumple": crumple_config.to_dict(),
+    }
+    return StateBank(np.stack([r[0] for r in results]), nc, tier, stratified_eval(tier, eval_count),
+                     np.arange(count), meta)
+
+
+def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
+    """Reserve `eval_count` instances, taking tiers in turn (lowest index first); untiered ones last."""
+    queues = [list(np.flatnonzero(tier == t)) for t in sorted(set(tier.tolist()) - {UNTIERED})]
+    queues.append(list(np.flatnonzero(tier == UNTIERED)))
+    chosen: list[int] = []
+    while len(chosen) < eval_count:
+        for q in queues[:-1] if any(queues[:-1]) else queues[-1:]:
+            if q and len(chosen) < eval_count:
+                chosen.append(q.pop(0))
+    mask = np.zeros(len(tier), dtype=bool)
+    mask[chosen] = True
+    return mask
+
+
+def default_bank_path() -> Path:
+    """The cached default bank (1,000 states, seed 0)."""
+    return state_cache_dir() / f"bank-v{BANK_FORMAT_VERSION.split('.')[0]}-seed0.npz"
+
+
+def load_states(name: str = "eval") -> StateBank:
+    """A bank by name: 'eval' (shipped with clothflat), 'dev' or 'all' (the default bank, built on first
+    use and cached), or the path of a bank file."""
+    if name == "eval" and PACKAGED_EVAL.exists():
+        return StateBank.load(PACKAGED_EVAL)
+    if name in ("eval", "dev", "all"):
+        path = default_bank_path()
+        if not path.exists():
+            build_bank(workers=os.cpu_count() or 1).save(path)
+        return StateBank.load(path).split(name)
+    return StateBank.load(name)

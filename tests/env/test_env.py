@@ -1,0 +1,179 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import clothflat  # noqa: F401  (registers the env)
+from clothflat.env import ClothConfig, ClothFlattenEnv
+from clothflat.env.camera import pixel_to_index, pixel_to_world, world_to_pixel
+from clothflat.env.cloth import SimulationDiverged
+
+
+def _flat(env):
+    return env.reset(options={"state": {"physics": env.sim.flat_state}})
+
+
+def _physics_equal(a, b):
+    return np.array_equal(a["physics"], b["physics"])
+
+
+def test_registered_env_passes_gymnasium_checker():
+    env = gym.make("clothflat/ClothFlatten-v0")
+    check_env(env.unwrapped, skip_render_check=False)
+    assert env.action_space.shape == (4,) and env.action_space.dtype == np.float32
+    env.close()
+
+
+def test_flat_cloth_has_full_coverage_and_spans_the_border_band(env):
+    obs, info = _flat(env)
+    assert info["nc"] == pytest.approx(1.0, abs=0.01)
+    assert info["corners_visible"].all() and info["success"]
+    # the flat cloth spans about +-0.55 of pixel space, so |a| >= 0.7 marks the border band
+    assert np.abs(info["corners_pixel"]).max() == pytest.approx(0.55, abs=0.02)
+    rows, cols = np.nonzero(obs["mask"])
+    assert (cols.max() - cols.min() + 1) / obs["mask"].shape[1] == pytest.approx(0.55, abs=0.05)
+
+
+def test_same_seed_gives_identical_observation_bytes():
+    a, b = ClothFlattenEnv(), ClothFlattenEnv()
+    try:
+        oa, ia = a.reset(seed=7)
+        ob, ib = b.reset(seed=7)
+        for key in ("rgb", "depth", "mask"):
+            assert oa[key].tobytes() == ob[key].tobytes()
+        action = np.array([0.1, -0.2, 0.3, 0.3])
+        oa, *_ = a.step(action)
+        ob, *_ = b.step(action)
+        assert oa["rgb"].tobytes() == ob["rgb"].tobytes()
+        oc, _ = a.reset(seed=8)
+        assert oc["depth"].tobytes() != ob["depth"].tobytes()
+    finally:
+        a.close()
+        b.close()
+
+
+def test_observations_have_the_declared_layout(env):
+    obs, _ = env.reset(seed=1)
+    assert obs["rgb"].shape == (64, 64, 3) and obs["rgb"].dtype == np.uint8
+    assert obs["depth"].shape == (64, 64, 1) and obs["depth"].dtype == np.float32
+    assert obs["mask"].dtype == bool
+    table_depth = 1.0  # camera 1 m above the table
+    assert obs["depth"][~obs["mask"]].max() == pytest.approx(table_depth, abs=1e-3)
+    assert obs["depth"][obs["mask"]].min() < table_depth - 0.003
+
+
+def test_mispick_leaves_the_state_bit_identical(env):
+    env.reset(seed=2)
+    before = env.get_state()
+    _, reward, _, _, info = env.step(np.array([-0.99, -0.99, 0.5, 0.5]))
+    assert info["mispick"] and info["picked_vertex"] == -1 and info["sim_steps"] == 0
+    assert _physics_equal(before, env.get_state())
+    assert reward == -0.5  # the paper's mis-pick penalty
+
+
+def test_picked_vertex_lands_near_the_place_point(env):
+    _, info = _flat(env)
+    corner = info["corners_pixel"][0]
+    place = corner * 0.6
+    _, _, _, _, info = env.step(np.r_[corner, place])
+    assert not info["mispick"]
+    landed = env.sim.vertices()[info["picked_vertex"]]
+    target = pixel_to_world(place, env.config.view_half_extent)
+    assert np.linalg.norm(landed[:2] - target) < 0.03
+
+
+def test_every_projected_vertex_falls_on_the_mask(env):
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        px = world_to_pixel(env.sim.vertices()[:, :2], env.config.view_half_extent)
+        in_view = np.abs(px).max(axis=1) < 1
+        rows, cols = pixel_to_index(px[in_view], obs["mask"].shape[0]).T
+        assert obs["mask"][rows, cols].all()
+
+
+def test_random_actions_keep_the_simulation_finite(env):
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    ncs = []
+    for step in range(500):
+        if step % 20 == 0:
+            env.reset(seed=int(rng.integers(1 << 30)))
+        obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 4))
+        assert np.isfinite(env.sim.vertices()).all() and np.isfinite(obs["depth"]).all() and np.isfinite(reward)
+        ncs.append(info["nc"])
+    assert 0.0 <= min(ncs) and max(ncs) <= 1.0
+    assert len(set(np.round(ncs, 4))) > 20  # the cloth really moved
+
+
+@pytest.mark.parametrize(
+    "action, fragment",
+    [
+        ([0.1, 0.2, np.nan, 0.0], "nan"),
+        ([0.1, 0.2, np.inf, 0.0], "inf"),
+        ([1.5, 0.0, 0.0, 0.0], "1.5"),
+        ([0.0, 0.0, 0.0, -1.01], "-1.01"),
+        ([0.0, 0.0, 0.0], "shape"),
+    ],
+)
+def test_bad_actions_raise_and_leave_the_state_unchanged(env, action, fragment):
+    env.reset(seed=4)
+    before = env.get_state()
+    with pytest.raises(ValueError, match=fragment):
+        env.step(action)
+    assert _physics_equal(before, env.get_state()) and env.get_state()["step"] == before["step"]
+
+
+def test_restoring_a_state_reproduces_the_next_observation(env):
+    env.reset(seed=5)
+    env.step(np.array([0.0, 0.0, 0.2, -0.2]))
+    saved = env.get_state()
+    action = np.array([0.05, 0.05, -0.3, 0.1])
+    o1, r1, _, _, i1 = env.step(action)
+    env.reset(seed=99)
+    o2, _ = env.reset(options={"state": saved})
+    o2, r2, _, _, i2 = env.step(action)
+    for key in ("rgb", "depth", "mask"):
+        assert o1[key].tobytes() == o2[key].tobytes()
+    assert (r1, i1["nc"], i1["step"]) == (r2, i2["nc"], i2["step"])
+
+
+def test_divergence_restores_the_pre_action_state(env, monkeypatch):
+    env.reset(seed=6)
+    before = env.get_state()
+
+    def explode(max_time):
+        env.sim.data.qpos[0] = np.nan
+        env.sim._check_finite()
+
+    monkeypatch.setattr(env.sim, "settle", explode)
+    count = env.unstable_count
+    obs, _, _, _, info = env.step(np.array([0.0, 0.0, 0.1, 0.1]))
+    assert info["sim_unstable"] and env.unstable_count == count + 1
+    assert _physics_equal(before, env.get_state())
+    assert np.isfinite(obs["depth"]).all()
+    with pytest.raises(SimulationDiverged):
+        env.sim.pick_and_place(np.zeros(2), np.ones(2) * 0.1)
+
+
+def test_episode_truncates_after_max_steps():
+    env = ClothFlattenEnv(max_steps=2)
+    try:
+        env.reset(seed=0)
+        truncs = [env.step(np.array([0.9, 0.9, 0.9, 0.9]))[3] for _ in range(2)]
+        assert truncs == [False, True]
+    finally:
+        env.close()
+
+
+def test_configuration_changes_the_cloth():
+    env = ClothFlattenEnv(ClothConfig(resolution=10, size=0.25, image_size=32))
+    try:
+        obs, info = env.reset(seed=0)
+        assert env.sim.vertices().shape == (100, 3) and obs["rgb"].shape == (32, 32, 3)
+        assert env.sim.flat_coverage == pytest.approx(0.25**2, rel=0.02)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="resolution"):
+        ClothConfig(resolution=1)
+    with pytest.raises(ValueError, match="bogus"):
+        ClothConfig.from_dict({"bogus": 1})
