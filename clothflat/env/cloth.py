@@ -45,12 +45,13 @@ def build_xml(config: ClothConfig) -> str:
   <visual>
     <global offwidth="{max(c.image_size, 640)}" offheight="{max(c.image_size, 640)}"/>
     <quality shadowsize="0"/>
+    <headlight ambient="0.15 0.15 0.15" diffuse="0.1 0.1 0.1" specular="0 0 0"/>
     <map znear="0.01" zfar="2"/>
   </visual>
   <worldbody>
-    <light name="key" pos="0.3 -0.3 1.2" dir="-0.25 0.25 -1" directional="true" diffuse="0.8 0.8 0.8"
+    <light name="key" pos="0.3 -0.3 1.2" dir="-0.25 0.25 -1" directional="true" diffuse="0.55 0.55 0.55"
            specular="0.1 0.1 0.1" castshadow="false"/>
-    <light name="fill" pos="0 0 1.5" dir="0 0 -1" directional="true" diffuse="0.3 0.3 0.3"
+    <light name="fill" pos="0 0 1.5" dir="0 0 -1" directional="true" diffuse="0.2 0.2 0.2"
            specular="0 0 0" castshadow="false"/>
     <geom name="table" type="plane" size="2 2 0.1" rgba="0.25 0.27 0.3 1" friction="{c.friction}"/>
     <camera name="{CAMERA_NAME}" pos="0 0 {CAMERA_HEIGHT}" projection="orthographic"

@@ -1,0 +1,75 @@
+import json
+
+import numpy as np
+import pytest
+
+from clothflat.cli import main
+from clothflat.env import ClothConfig, CrumpleConfig, build_bank, load_states
+from clothflat.env.states import DEFAULT_TIER_BINS, StateBank, _make_instances, assign_tier, stratified_eval
+
+
+@pytest.fixture(scope="module")
+def small_bank():
+    return build_bank(count=8, eval_count=3, seed=5, progress=False)
+
+
+def test_eval_bank_is_stratified_and_each_nc_is_inside_its_tier_bin(env):
+    bank = load_states("eval")
+    assert len(bank) == 100 and bank.tier_counts() == {t: 20 for t in range(5)}
+    for i in range(0, len(bank), 9):
+        _, info = env.reset(options={"state": bank[i]})
+        lo, hi = DEFAULT_TIER_BINS[bank.tier[i]]
+        assert info["nc"] == pytest.approx(bank.initial_nc[i], abs=1e-12)
+        assert lo <= info["nc"] <= hi
+
+
+def test_packaged_bank_reproduces_from_its_seed_byte_for_byte():
+    bank = load_states("eval")
+    meta = bank.meta
+    picks = [0, 57]
+    rebuilt = _make_instances(([int(bank.instance[i]) for i in picks], meta["seed"], meta["cloth"], meta["crumple"]))
+    for (qpos, nc), i in zip(rebuilt, picks):
+        assert qpos.tobytes() == bank.qpos[i].tobytes() and nc == bank.initial_nc[i]
+
+
+def test_bank_round_trip_and_damage_detection(small_bank, tmp_path):
+    path = small_bank.save(tmp_path / "bank.npz")
+    loaded = StateBank.load(path)
+    assert np.array_equal(loaded.qpos, small_bank.qpos) and loaded.meta["hash"] == small_bank.meta["hash"]
+    assert loaded.is_eval.sum() == 3 and len(loaded.split("dev")) == 5
+    qpos = loaded.qpos.copy()
+    qpos[0, 0] += 1e-9
+    np.savez_compressed(tmp_path / "tampered.npz", qpos=qpos, initial_nc=loaded.initial_nc, tier=loaded.tier,
+                        is_eval=loaded.is_eval, instance=loaded.instance, meta=np.array(json.dumps(loaded.meta)))
+    with pytest.raises(ValueError, match="hash"):
+        StateBank.load(tmp_path / "tampered.npz")
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="bad.npz"):
+        StateBank.load(tmp_path / "bad.npz")
+    with pytest.raises(FileNotFoundError):
+        StateBank.load(tmp_path / "missing.npz")
+
+
+def test_tiers_follow_the_bins_and_the_build_parameters(small_bank):
+    for nc, tier in zip(small_bank.initial_nc, small_bank.tier):
+        assert tier == assign_tier(nc)
+    assert assign_tier(0.5) == -1 and assign_tier(1.0) == 0 and assign_tier(0.3) == 4
+    assert small_bank.meta["cloth"] == ClothConfig().to_dict()
+    assert small_bank.meta["crumple"] == CrumpleConfig().to_dict()
+
+
+def test_stratified_eval_takes_tiers_in_turn():
+    tier = np.array([0, 0, 0, 1, -1, 2, 2, 1])
+    assert np.flatnonzero(stratified_eval(tier, 4)).tolist() == [0, 1, 3, 5]
+    assert stratified_eval(tier, 8).all()
+
+
+def test_states_build_command_prints_counts(tmp_path, capsys):
+    out = tmp_path / "b.npz"
+    assert main(["states", "build", "--count", "4", "--eval-count", "2", "--seed", "1", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "saved 4 states" in text and "tier" in text
+    assert len(StateBank.load(out)) == 4
+    assert main(["states", "build", "--count", "4", "--eval-count", "9", "--out", str(out)]) == 2
