@@ -71,6 +71,19 @@ def build_xml(config: ClothConfig) -> str:
 """
 
 
+def grasp_vertex(vertices: np.ndarray, xy: np.ndarray, reach: float, tie_band: float) -> int | None:
+    """The grasp rule: the top-most vertex within `reach` of world point `xy` (None: a mis-pick).
+
+    Candidates within `tie_band` of the highest count as top-most; of those the nearest in xy wins.
+    """
+    dist = np.linalg.norm(vertices[:, :2] - np.asarray(xy)[None, :], axis=1)
+    near = dist <= reach
+    if not near.any():
+        return None
+    top = near & (vertices[:, 2] >= vertices[near, 2].max() - tie_band)
+    return int(np.flatnonzero(top)[np.argmin(dist[top])])
+
+
 class ClothSim:
     """A cloth on a table with one mocap picker; all positions are world metres."""
 
@@ -155,17 +168,9 @@ class ClothSim:
 
     # --- grasp and motion -----------------------------------------------------------------------
     def find_grasp_vertex(self, xy: np.ndarray) -> int | None:
-        """The top-most vertex within the picker radius of world point `xy`, or None (a mis-pick).
-
-        Candidates within `grasp_tie_band` of the highest count as top-most; of those the nearest wins.
-        """
-        verts = self.vertices()
-        dist = np.linalg.norm(verts[:, :2] - np.asarray(xy)[None, :], axis=1)
-        near = dist <= max(self.config.picker_radius, self.config.spacing)
-        if not near.any():
-            return None
-        top = near & (verts[:, 2] >= verts[near, 2].max() - self.config.grasp_tie_band)
-        return int(np.flatnonzero(top)[np.argmin(dist[top])])
+        """The vertex the picker takes at world point `xy`, or None (a mis-pick); see `grasp_vertex`."""
+        c = self.config
+        return grasp_vertex(self.vertices(), xy, c.grasp_reach, c.grasp_tie_band)
 
     def grasp(self, vertex: int) -> None:
         """Attach the picker to `vertex` where it lies."""

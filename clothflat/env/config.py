@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class ClothConfig:
@@ -70,6 +72,17 @@ class ClothConfig:
     def spacing(self) -> float:
         """Distance between neighbouring vertices of the flat grid (m)."""
         return self.size / (self.resolution - 1)
+
+    @property
+    def grasp_reach(self) -> float:
+        """How far from the pick point (m) a vertex can be grasped: max(picker radius, grid spacing)."""
+        return max(self.picker_radius, self.spacing)
+
+    def flat_positions(self) -> np.ndarray:
+        """Vertex xy (V, 2) of the flat cloth centred at the origin; vertex id = ix * resolution + iy."""
+        axis = (np.arange(self.resolution) - (self.resolution - 1) / 2) * self.spacing
+        ix, iy = np.meshgrid(axis, axis, indexing="ij")
+        return np.stack([ix.ravel(), iy.ravel()], axis=1)
 
     def to_dict(self) -> dict:
         """Plain-data form, for metadata files."""

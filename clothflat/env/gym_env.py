@@ -173,4 +173,5 @@ class ClothFlattenEnv(gym.Env):
             "corners_world": corners.copy(),
             "corners_pixel": world_to_pixel(corners[:, :2], self.config.view_half_extent),
             "corners_visible": visible,
+            "vertices": verts,
         }
