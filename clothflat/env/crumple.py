@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from clothflat.env.cloth import ClothSim
+from clothflat.env.cloth import ClothSim, SimulationDiverged
 
 
 @dataclass(frozen=True)
@@ -32,9 +32,24 @@ class CrumpleConfig:
         return asdict(self)
 
 
+MAX_ATTEMPTS = 10
+
+
 def crumple(sim: ClothSim, rng: np.random.Generator, config: CrumpleConfig | None = None) -> dict:
-    """Crumple the cloth from flat; returns the parameters drawn. The result is at rest (canonical)."""
-    c = config or CrumpleConfig()
+    """Crumple the cloth from flat; returns the parameters drawn. The result is at rest (canonical).
+
+    A draw whose simulation diverges is discarded and the next one from the same `rng` is taken, so the
+    result stays a function of the seed.
+    """
+    for attempt in range(MAX_ATTEMPTS):
+        try:
+            return {**_crumple_once(sim, rng, config or CrumpleConfig()), "attempt": attempt}
+        except SimulationDiverged:
+            sim.divergences += 1
+    raise SimulationDiverged(f"crumpling diverged {MAX_ATTEMPTS} times in a row")
+
+
+def _crumple_once(sim: ClothSim, rng: np.random.Generator, c: CrumpleConfig) -> dict:
     sim.set_state(sim.flat_state)
     intensity = float(rng.uniform() ** c.intensity_power)
     vertex = int(rng.integers(len(sim.vertices())))

@@ -177,3 +177,23 @@ def test_configuration_changes_the_cloth():
         ClothConfig(resolution=1)
     with pytest.raises(ValueError, match="bogus"):
         ClothConfig.from_dict({"bogus": 1})
+
+
+def test_a_diverging_crumple_is_redrawn_from_the_same_seed(monkeypatch):
+    from clothflat.env import crumple as crumple_module
+    from clothflat.env.cloth import ClothSim
+
+    sim = ClothSim()
+    real = crumple_module._crumple_once
+    calls = []
+
+    def first_fails(sim_, rng, c):
+        calls.append(1)
+        if len(calls) == 1:
+            rng.uniform()
+            raise SimulationDiverged("test")
+        return real(sim_, rng, c)
+
+    monkeypatch.setattr(crumple_module, "_crumple_once", first_fails)
+    params = crumple_module.crumple(sim, np.random.default_rng(3))
+    assert params["attempt"] == 1 and sim.divergences == 1 and np.isfinite(sim.vertices()).all()
