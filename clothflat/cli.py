@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def _states_build(args: argparse.Namespace) -> None:
-    from clothflat.env.states import DEFAULT_TIER_BINS, build_bank, default_bank_path
+    from clothflat.env.states import DEFAULT_TIER_BINS, build_bank
 
     bins = DEFAULT_TIER_BINS
     if args.bins:
@@ -16,7 +16,7 @@ def _states_build(args: argparse.Namespace) -> None:
         if any(len(b) != 2 or b[0] > b[1] for b in bins):
             raise SystemExit(f"--bins {args.bins!r}: expected lo:hi pairs separated by commas, lo <= hi")
     bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, workers=args.workers)
-    out = bank.save(args.out or default_bank_path())
+    out = bank.save(args.out)
     counts = bank.tier_counts()
     eval_counts = bank.split("eval").tier_counts()
     print(f"saved {len(bank)} states to {out} (hash {bank.meta['hash'][:12]})")
@@ -40,6 +40,45 @@ def _demo(args: argparse.Namespace) -> None:
     run_demo(out=Path(args.out), episodes_per_tier=args.episodes_per_tier, steps=args.steps, seed=args.seed)
 
 
+def _generate(args: argparse.Namespace) -> None:
+    from clothflat.data.generate import generate
+    from clothflat.data.recipe import load_recipe
+
+    recipe = load_recipe(args.recipe)
+    out = generate(recipe, args.out, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                   resume=args.resume)
+    print(f"wrote {recipe.episodes} episodes of recipe {recipe.name} v{recipe.version} to {out}")
+
+
+def _dataset_push(args: argparse.Namespace) -> None:
+    from clothflat.data.hub import push
+
+    print(f"published {args.dir} as {args.repo_id} {args.version}: {push(args.dir, args.repo_id, args.version, args.remote)}")
+
+
+def _dataset_pull(args: argparse.Namespace) -> None:
+    from clothflat.data.hub import pull
+
+    out = pull(args.repo_id, args.version, args.out, args.remote)
+    print(f"pulled {args.repo_id} {args.version} into {out} (checksums verified)")
+
+
+def _dataset_check(args: argparse.Namespace) -> None:
+    from clothflat.data.check import check_dataset, format_report
+
+    report = check_dataset(args.dir)
+    print(format_report(report))
+    if report["problems"]:
+        raise SystemExit(1)
+
+
+def _dataset_augment(args: argparse.Namespace) -> None:
+    from clothflat.data.upsample import augment_dataset
+
+    out = augment_dataset(args.dir, args.out, copies=args.copies, version=args.version, seed=args.seed)
+    print(f"wrote {args.copies} copies of every episode of {args.dir} to {out}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
@@ -52,11 +91,45 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
     build.add_argument("--workers", type=int, default=1)
-    build.add_argument("--out", help="output .npz (default: the cached default bank)")
+    build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")
     info.add_argument("name", nargs="?", default="eval")
     info.set_defaults(func=_states_info)
+
+    gen = sub.add_parser("generate", help="generate a recipe's episodes as a LeRobot dataset")
+    gen.add_argument("recipe", help="a recipe file, or the name of one in datasets/ (tiny, small, mix56k)")
+    gen.add_argument("--out", required=True, help="output dataset folder")
+    gen.add_argument("--workers", type=int, default=1)
+    gen.add_argument("--backend", choices=["local", "ray"], default="local")
+    gen.add_argument("--ray-address", help="address of a running Ray cluster (default: start Ray locally)")
+    gen.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    gen.set_defaults(func=_generate)
+
+    dataset = sub.add_parser("dataset", help="publish, fetch, check and augment datasets")
+    dsub = dataset.add_subparsers(dest="action", required=True)
+    p = dsub.add_parser("push", help="publish a dataset version to the Hub or a mirror")
+    p.add_argument("dir")
+    p.add_argument("repo_id")
+    p.add_argument("--version", required=True, help="semver vX.Y.Z (must match the dataset's recorded version)")
+    p.add_argument("--remote", help="a mirror: a directory, file:// or s3://bucket/prefix (default: the Hub)")
+    p.set_defaults(func=_dataset_push)
+    p = dsub.add_parser("pull", help="fetch a dataset version, verifying checksums")
+    p.add_argument("repo_id")
+    p.add_argument("--version", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--remote")
+    p.set_defaults(func=_dataset_pull)
+    p = dsub.add_parser("check", help="counts, proportions, NaN scan and a stock LeRobot load")
+    p.add_argument("dir")
+    p.set_defaults(func=_dataset_check)
+    p = dsub.add_parser("augment", help="materialise rotated/flipped copies as a new dataset version")
+    p.add_argument("dir")
+    p.add_argument("--out", required=True)
+    p.add_argument("--copies", type=int, default=4)
+    p.add_argument("--version", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_dataset_augment)
 
     demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
     demo.add_argument("--out", default="outputs/demo")
@@ -72,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"clothflat: error: {err}", file=sys.stderr)
         return 2
     return 0

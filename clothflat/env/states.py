@@ -20,12 +20,7 @@ BANK_FORMAT_VERSION = "1.0.0"
 # The authors' tier bins on the initial NC (reference section 1); NC outside every bin is untiered (-1).
 DEFAULT_TIER_BINS: tuple[tuple[float, float], ...] = ((0.9, 1.0), (0.65, 0.85), (0.55, 0.65), (0.4, 0.45), (0.0, 0.35))
 UNTIERED = -1
-PACKAGED_EVAL = Path(__file__).parent / "banks" / "eval-v1.npz"
-
-
-def state_cache_dir() -> Path:
-    """Where built banks live: $CLOTHFLAT_HOME/states (default ~/.cache/clothflat/states)."""
-    return Path(os.environ.get("CLOTHFLAT_HOME", Path.home() / ".cache" / "clothflat")) / "states"
+PACKAGED_BANK = Path(__file__).parent / "banks" / "default-v1.npz"  # 1,000 states, seed 0
 
 
 def assign_tier(nc: float, bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS) -> int:
@@ -181,19 +176,9 @@ def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
     return mask
 
 
-def default_bank_path() -> Path:
-    """The cached default bank (1,000 states, seed 0)."""
-    return state_cache_dir() / f"bank-v{BANK_FORMAT_VERSION.split('.')[0]}-seed0.npz"
-
-
 def load_states(name: str = "eval") -> StateBank:
-    """A bank by name: 'eval' (shipped with clothflat), 'dev' or 'all' (the default bank, built on first
-    use and cached), or the path of a bank file."""
-    if name == "eval" and PACKAGED_EVAL.exists():
-        return StateBank.load(PACKAGED_EVAL)
+    """A bank by name: 'eval', 'dev' or 'all' of the default bank shipped with clothflat (1,000 states
+    built from seed 0), or the path of a bank file (all of it)."""
     if name in ("eval", "dev", "all"):
-        path = default_bank_path()
-        if not path.exists():
-            build_bank(workers=os.cpu_count() or 1).save(path)
-        return StateBank.load(path).split(name)
+        return StateBank.load(PACKAGED_BANK).split(name)
     return StateBank.load(name)

@@ -7,6 +7,7 @@ from collections.abc import Callable
 import numpy as np
 
 from clothflat.experts.corner_pull import CornerPullPolicy
+from clothflat.experts.oracle import OraclePolicy
 from clothflat.experts.random_policy import RandomPolicy
 
 Policy = Callable[[dict, dict], np.ndarray]
@@ -14,6 +15,7 @@ Policy = Callable[[dict, dict], np.ndarray]
 POLICIES: dict[str, type] = {
     "random": RandomPolicy,
     "corner-pull": CornerPullPolicy,
+    "oracle": OraclePolicy,
 }
 
 

@@ -1,0 +1,1 @@
+"""Recipes, generation of LeRobot datasets (local or Ray), versions and mirrors, augmentation, loading."""

@@ -1,0 +1,100 @@
+"""A decoded, memory-mapped copy of a clothflat dataset for fast sequence batches.
+
+Stock `LeRobotDataset.__getitem__` decodes images per frame (about 1,000 frames/s on one core); a
+50 x 50 batch of three image keys is 7,500 frames. The cache decodes every frame once into `.npy`
+arrays (uint8 RGB and mask, float32 depth in metres) and then samples (batch, length) windows by index
+arithmetic.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from clothflat.data.hub import dataset_digest
+from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE
+
+CACHE_FORMAT = 1
+SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observation.nc", 1),
+           "mispick": ("next.mispick", 1), "is_terminal": ("observation.is_terminal", 1),
+           "policy_index": ("policy_index", 1), "episode_index": ("episode_index", 1),
+           "frame_index": ("frame_index", 1)}
+
+
+class SequenceCache:
+    """Arrays of every frame of a dataset, with sequence sampling inside episodes."""
+
+    def __init__(self, folder: str | Path):
+        folder = Path(folder)
+        meta = json.loads((folder / "cache.json").read_text())
+        self.image_keys = tuple(meta["image_keys"])
+        self.arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in meta["arrays"]}
+        episode = np.asarray(self.arrays["episode_index"])
+        starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
+        self.episode_start = starts
+        self.episode_length = np.diff(np.r_[starts, len(episode)])
+
+    def __len__(self) -> int:
+        return len(self.arrays["action"])
+
+    @property
+    def num_episodes(self) -> int:
+        return len(self.episode_start)
+
+    def sample(self, batch: int, length: int, rng: np.random.Generator, episodes: np.ndarray | None = None) -> dict:
+        """`batch` windows of `length` frames, each inside one episode (uniform over episodes, then over
+        start frames); windows longer than an episode are padded at the end and flagged in `is_pad`."""
+        pool = np.arange(self.num_episodes) if episodes is None else np.asarray(episodes)
+        ep = pool[rng.integers(len(pool), size=batch)]
+        room = np.maximum(self.episode_length[ep] - length, 0)
+        start = self.episode_start[ep] + (rng.random(batch) * (room + 1)).astype(int)
+        offset = np.arange(length)
+        is_pad = offset[None, :] >= self.episode_length[ep][:, None] - (start - self.episode_start[ep])[:, None]
+        last = (self.episode_start[ep] + self.episode_length[ep] - 1)[:, None]
+        index = np.minimum(start[:, None] + offset[None, :], last)
+        out = {name: np.asarray(array[index.ravel()]).reshape(batch, length, *array.shape[1:])
+               for name, array in self.arrays.items()}
+        out["is_pad"] = is_pad
+        return out
+
+
+def build_cache(root: str | Path, folder: str | Path | None = None, progress: bool = True) -> SequenceCache:
+    """Decode the dataset at `root` into `folder` (default `root/.cache/sequence-<digest>`), once."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = Path(root)
+    meta = json.loads((root / CLOTHFLAT_META).read_text())
+    digest = dataset_digest(root)[:16]
+    folder = Path(folder) if folder else root / ".cache" / f"sequence-{digest}"
+    stamp = folder / "cache.json"
+    if stamp.exists() and json.loads(stamp.read_text()).get("digest") == digest:
+        return SequenceCache(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    ds = LeRobotDataset(f"clothflat/{meta['name']}", root=root, video_backend="pyav")
+    keys = [k for k, feature in IMAGE_FEATURE.items() if feature in ds.meta.features]
+    n = len(ds)
+    size = ds.meta.features[IMAGE_FEATURE[keys[0]]]["shape"][0]
+    shapes = {"rgb": ((n, size, size, 3), np.uint8), "depth": ((n, size, size, 1), np.float32),
+              "mask": ((n, size, size), np.uint8)}
+    arrays = {k: np.lib.format.open_memmap(folder / f"{k}.npy", "w+", shapes[k][1], shapes[k][0]) for k in keys}
+    for name, (_, width) in SCALARS.items():
+        dtype = np.int64 if name.endswith("index") else (np.bool_ if name in ("mispick", "is_terminal") else np.float32)
+        arrays[name] = np.lib.format.open_memmap(folder / f"{name}.npy", "w+", dtype, (n, width) if width > 1 else (n,))
+    for i in tqdm(range(n), desc="decoding dataset", unit="frame", disable=not progress):
+        item = ds[i]
+        if "rgb" in arrays:
+            arrays["rgb"][i] = (item[IMAGE_FEATURE["rgb"]].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        if "depth" in arrays:
+            arrays["depth"][i] = item[IMAGE_FEATURE["depth"]].permute(1, 2, 0).numpy() / 1000.0  # mm -> m
+        if "mask" in arrays:
+            arrays["mask"][i] = item[IMAGE_FEATURE["mask"]][0].numpy() > 0.5
+        for name, (feature, _) in SCALARS.items():
+            arrays[name][i] = item[feature].numpy()
+    for array in arrays.values():
+        array.flush()
+    stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,
+                                 "arrays": sorted(arrays)}))
+    return SequenceCache(folder)

@@ -1,0 +1,256 @@
+"""Versioned publishing: push and pull datasets to the Hugging Face Hub or to a mirror (a directory or
+an s3:// URL) with a checksum manifest verified on pull.
+
+Mirror layout: `<remote>/<repo_id>/v<X.Y.Z>/` holds the dataset's files and `manifest.json`
+(sha256 and size of every file), written last, so a version without a manifest is not published.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.data.recipe import SEMVER
+
+MANIFEST = "manifest.json"
+
+
+class PublishError(RuntimeError):
+    """A push or pull that must not go ahead (changed data under a published version, a bad checksum)."""
+
+
+def normalise_version(version: str) -> str:
+    """'v1.2.3' or '1.2.3' -> 'v1.2.3'; anything else is refused."""
+    bare = version.removeprefix("v")
+    if not SEMVER.match(bare):
+        raise ValueError(f"version {version!r} is not semver vX.Y.Z")
+    return f"v{bare}"
+
+
+def build_manifest(root: str | Path) -> dict[str, dict]:
+    """sha256 and size of every file under `root` (sorted relative paths; hidden entries skipped)."""
+    root = Path(root)
+    files = {}
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        rel = path.relative_to(root).as_posix()
+        if any(part.startswith(".") for part in rel.split("/")):
+            continue
+        digest = hashlib.sha256()
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        files[rel] = {"sha256": digest.hexdigest(), "size": path.stat().st_size}
+    return files
+
+
+def dataset_digest(root: str | Path) -> str:
+    """One sha256 over the manifest: equal digests mean byte-identical datasets."""
+    return hashlib.sha256(json.dumps(build_manifest(root), sort_keys=True).encode()).hexdigest()
+
+
+def verify_manifest(root: Path, manifest: dict[str, dict]) -> None:
+    """Raise PublishError naming the first missing, extra or altered file."""
+    actual = build_manifest(root)
+    for rel, entry in manifest.items():
+        if rel not in actual:
+            raise PublishError(f"{rel} is missing")
+        if actual[rel] != entry:
+            raise PublishError(f"{rel} fails its checksum (expected sha256 {entry['sha256'][:12]})")
+    extra = sorted(set(actual) - set(manifest))
+    if extra:
+        raise PublishError(f"{extra[0]} is not in the manifest")
+
+
+def _dataset_version(root: Path) -> str:
+    meta_path = root / CLOTHFLAT_META
+    if not meta_path.exists():
+        raise FileNotFoundError(f"{root} is not a finished clothflat dataset (no {CLOTHFLAT_META})")
+    return normalise_version(json.loads(meta_path.read_text())["version"])
+
+
+def push(root: str | Path, repo_id: str, version: str, remote: str | None = None) -> str:
+    """Publish the dataset at `root` as `repo_id` at `version`; returns where it went.
+
+    Publishing different content under an existing version is refused; the same content is a no-op.
+    """
+    root = Path(root)
+    version = normalise_version(version)
+    recorded = _dataset_version(root)
+    if recorded != version:
+        raise PublishError(f"dataset {root} records version {recorded}, not {version}")
+    manifest = build_manifest(root)
+    if remote is None:
+        return _hub_push(root, repo_id, version, manifest)
+    mirror = open_mirror(remote)
+    prefix = f"{repo_id}/{version}"
+    published = mirror.read_manifest(prefix)
+    if published is not None:
+        if published == manifest:
+            return f"{remote}/{prefix} (already published, identical)"
+        raise PublishError(f"{repo_id} {version} is already published at {remote} with different content; "
+                           "bump the version")
+    mirror.upload(root, prefix, manifest)
+    return f"{remote}/{prefix}"
+
+
+def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None) -> Path:
+    """Fetch `repo_id` at `version` into `out`, verifying every file against the manifest first."""
+    out = Path(out)
+    version = normalise_version(version)
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"output folder {out} is not empty")
+    staging = Path(tempfile.mkdtemp(prefix=".pull-", dir=out.parent if out.parent.exists() else None))
+    try:
+        if remote is None:
+            manifest = _hub_pull(repo_id, version, staging)
+        else:
+            mirror = open_mirror(remote)
+            prefix = f"{repo_id}/{version}"
+            manifest = mirror.read_manifest(prefix)
+            if manifest is None:
+                raise FileNotFoundError(f"{repo_id} {version} is not published at {remote}")
+            mirror.download(prefix, manifest, staging)
+        verify_manifest(staging, manifest)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if out.exists():
+            out.rmdir()
+        os.replace(staging, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return out
+
+
+class DirectoryMirror:
+    """A mirror on a (possibly network-mounted) directory."""
+
+    def __init__(self, base: str):
+        self.base = Path(base.removeprefix("file://"))
+
+    def read_manifest(self, prefix: str) -> dict | None:
+        path = self.base / prefix / MANIFEST
+        return json.loads(path.read_text())["files"] if path.exists() else None
+
+    def upload(self, root: Path, prefix: str, manifest: dict) -> None:
+        target = self.base / prefix
+        tmp = target.with_name(target.name + ".uploading")
+        shutil.rmtree(tmp, ignore_errors=True)
+        for rel in manifest:
+            (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(root / rel, tmp / rel)
+        (tmp / MANIFEST).write_text(json.dumps({"files": manifest}, indent=1, sort_keys=True))
+        shutil.rmtree(target, ignore_errors=True)
+        os.replace(tmp, target)
+
+    def download(self, prefix: str, manifest: dict, dest: Path) -> None:
+        for rel in manifest:
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            src = self.base / prefix / rel
+            if src.exists():
+                shutil.copyfile(src, dest / rel)
+
+
+class S3Mirror:
+    """A mirror in an S3 bucket (`s3://bucket/prefix`); the endpoint comes from AWS_ENDPOINT_URL if set."""
+
+    def __init__(self, url: str):
+        import boto3
+
+        bucket, _, prefix = url.removeprefix("s3://").partition("/")
+        if not bucket:
+            raise ValueError(f"remote {url!r} names no bucket")
+        self.bucket, self.prefix = bucket, prefix.strip("/")
+        self.client = boto3.client("s3", endpoint_url=os.environ.get("AWS_ENDPOINT_URL") or None)
+
+    def _key(self, *parts: str) -> str:
+        return "/".join(p for p in (self.prefix, *parts) if p)
+
+    def read_manifest(self, prefix: str) -> dict | None:
+        from botocore.exceptions import ClientError
+
+        try:
+            body = self.client.get_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST))["Body"].read()
+        except ClientError as err:
+            if err.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
+                return None
+            raise
+        return json.loads(body)["files"]
+
+    def upload(self, root: Path, prefix: str, manifest: dict) -> None:
+        for rel in manifest:
+            self.client.upload_file(str(root / rel), self.bucket, self._key(prefix, rel))
+        body = json.dumps({"files": manifest}, indent=1, sort_keys=True).encode()
+        self.client.put_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST), Body=body)
+
+    def download(self, prefix: str, manifest: dict, dest: Path) -> None:
+        for rel in manifest:
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            self.client.download_file(self.bucket, self._key(prefix, rel), str(dest / rel))
+
+
+def open_mirror(remote: str) -> DirectoryMirror | S3Mirror:
+    """A mirror for a directory path / file:// URL or an s3:// URL."""
+    if remote.startswith("s3://"):
+        return S3Mirror(remote)
+    if "://" in remote and not remote.startswith("file://"):
+        raise ValueError(f"remote {remote!r}: use a directory, file:// or s3:// URL")
+    return DirectoryMirror(remote)
+
+
+def _hub_error(err: Exception) -> PublishError:
+    first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return PublishError(f"cannot reach the Hugging Face Hub ({type(err).__name__}: {first}); "
+                        "use --remote for a mirror")
+
+
+def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
+    from huggingface_hub import HfApi
+
+    api = HfApi()
+    try:
+        refs = api.list_repo_refs(repo_id, repo_type="dataset") if api.repo_exists(repo_id, repo_type="dataset") \
+            else None
+        if refs is not None and version in {t.name for t in refs.tags}:
+            remote_manifest = _hub_manifest(repo_id, version)
+            if remote_manifest == manifest:
+                return f"hf://datasets/{repo_id}@{version} (already published, identical)"
+            raise PublishError(f"{repo_id} {version} is already on the Hub with different content; bump the version")
+        api.create_repo(repo_id, repo_type="dataset", exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            shutil.copytree(root, tmp, dirs_exist_ok=True, ignore=shutil.ignore_patterns(".*"))
+            (Path(tmp) / MANIFEST).write_text(json.dumps({"files": manifest}, indent=1, sort_keys=True))
+            api.upload_folder(folder_path=tmp, repo_id=repo_id, repo_type="dataset",
+                              commit_message=f"clothflat dataset {version}")
+        api.create_tag(repo_id, tag=version, repo_type="dataset")
+    except PublishError:
+        raise
+    except Exception as err:  # noqa: BLE001 - network, auth and offline errors all end here
+        raise _hub_error(err) from None
+    return f"hf://datasets/{repo_id}@{version}"
+
+
+def _hub_manifest(repo_id: str, version: str) -> dict:
+    from huggingface_hub import hf_hub_download
+
+    path = hf_hub_download(repo_id, MANIFEST, repo_type="dataset", revision=version)
+    return json.loads(Path(path).read_text())["files"]
+
+
+def _hub_pull(repo_id: str, version: str, staging: Path) -> dict:
+    from huggingface_hub import snapshot_download
+
+    try:
+        snapshot_download(repo_id, repo_type="dataset", revision=version, local_dir=staging)
+    except Exception as err:  # noqa: BLE001
+        raise _hub_error(err) from None
+    manifest_path = staging / MANIFEST
+    if not manifest_path.exists():
+        raise PublishError(f"{repo_id} {version} on the Hub has no {MANIFEST}")
+    manifest = json.loads(manifest_path.read_text())["files"]
+    manifest_path.unlink()
+    shutil.rmtree(staging / ".cache", ignore_errors=True)
+    return manifest

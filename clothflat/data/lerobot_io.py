@@ -1,0 +1,86 @@
+"""The LeRobot v3 layout of clothflat episodes: features, frames, and clothflat's own metadata files.
+
+Each episode of `steps` pick-and-place actions is stored as `steps + 1` frames: frame t < steps holds
+observation t, the action taken there and its reward; the last frame holds the final observation, with
+`observation.is_terminal` true, a zero action and zero reward (mask it out of action losses).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+FPS = 2  # nominal: one frame per pick-and-place step
+TASK = "flatten the cloth"
+IMAGE_FEATURE = {"rgb": "observation.images.rgb", "depth": "observation.images.depth",
+                 "mask": "observation.images.mask"}
+CLOTHFLAT_META = "meta/clothflat.json"
+EPISODES_META = "meta/clothflat_episodes.jsonl"
+
+
+def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int) -> dict:
+    """The LeRobot feature dict: images, action, reward, done, NC, mis-pick, acting policy, terminal flag."""
+    dtype = "video" if storage == "video" else "image"
+    hw = ["height", "width", "channels"]
+    features = {}
+    for key in image_keys:
+        channels = 1 if key == "depth" else 3
+        feature = {"dtype": dtype, "shape": (image_size, image_size, channels), "names": hw}
+        if key == "depth":
+            feature["info"] = {"is_depth_map": True}
+        features[IMAGE_FEATURE[key]] = feature
+    scalar = {"shape": (1,), "names": None}
+    features.update({
+        "action": {"dtype": "float32", "shape": (4,), "names": ["x_pick", "y_pick", "x_place", "y_place"]},
+        "next.reward": {"dtype": "float32", **scalar},
+        "next.done": {"dtype": "bool", **scalar},
+        "next.mispick": {"dtype": "bool", **scalar},
+        "observation.nc": {"dtype": "float32", **scalar},
+        "observation.is_terminal": {"dtype": "bool", **scalar},
+        "policy_index": {"dtype": "int64", **scalar},
+    })
+    return features
+
+
+def episode_frames(episode: dict, image_keys: tuple[str, ...]) -> list[dict]:
+    """LeRobot frames from an episode dict of stacked arrays (obs (T+1, ...), action (T, 4), ...)."""
+    steps = len(episode["action"])
+    frames = []
+    for t in range(steps + 1):
+        last = t == steps
+        frame = {IMAGE_FEATURE[k]: _image(k, episode[k][t]) for k in image_keys}
+        frame.update({
+            "action": np.zeros(4, np.float32) if last else episode["action"][t].astype(np.float32),
+            "next.reward": np.array([0.0 if last else episode["reward"][t]], np.float32),
+            "next.done": np.array([t >= steps - 1]),
+            "next.mispick": np.array([False if last else bool(episode["mispick"][t])]),
+            "observation.nc": np.array([episode["nc"][t]], np.float32),
+            "observation.is_terminal": np.array([last]),
+            "policy_index": np.array([episode["policy_index"][min(t, steps - 1)]], np.int64),
+            "task": TASK,
+        })
+        frames.append(frame)
+    return frames
+
+
+def _image(key: str, value: np.ndarray) -> np.ndarray:
+    if key == "mask":
+        return np.repeat((np.asarray(value, dtype=np.uint8) * 255)[..., None], 3, axis=2)
+    return value
+
+
+def write_json(path: Path, data) -> None:
+    """Write JSON atomically (temp file, then rename)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    tmp.replace(path)
+
+
+def read_episode_table(root: Path) -> list[dict]:
+    """clothflat's per-episode records (policy, start state, seed, split) of a dataset."""
+    path = Path(root) / EPISODES_META
+    if not path.exists():
+        raise FileNotFoundError(f"{root} has no {EPISODES_META}: not a clothflat dataset")
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

@@ -1,0 +1,246 @@
+"""Dataset recipes: YAML files that say which episodes to generate, validated before any work."""
+
+from __future__ import annotations
+
+import fnmatch
+import hashlib
+import json
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from clothflat.env import ClothConfig
+
+IMAGE_KEYS = ("rgb", "depth", "mask")
+STORAGES = ("image", "video")
+STARTS = ("crumpled", "flattened")
+SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
+_TOP_FIELDS = {"name", "version", "description", "seed", "steps", "storage", "image_keys", "shard_episodes",
+               "env", "states", "test_episodes", "groups"}
+_GROUP_FIELDS = {"episodes", "start", "min_nc", "policies"}
+_ENTRY_FIELDS = {"policy", "fraction", "params"}
+
+
+class RecipeError(ValueError):
+    """A malformed recipe; the message names the field."""
+
+
+@dataclass(frozen=True)
+class PolicyShare:
+    """Policies sharing a fraction of a group equally, with their constructor parameters."""
+
+    names: tuple[str, ...]
+    fraction: float
+    params: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Group:
+    """A block of episodes with one kind of start state and one policy mixture."""
+
+    episodes: int
+    start: str
+    min_nc: float
+    policies: tuple[PolicyShare, ...]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything one worker needs to make episode `index`."""
+
+    index: int
+    policy: str
+    params: dict
+    group: int
+    start: str
+    min_nc: float
+    seed: int
+    split: str
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A validated recipe."""
+
+    name: str
+    version: str
+    seed: int
+    steps: int
+    storage: str
+    image_keys: tuple[str, ...]
+    shard_episodes: int
+    env: dict
+    states: str
+    test_episodes: int
+    groups: tuple[Group, ...]
+    description: str = ""
+
+    @property
+    def episodes(self) -> int:
+        """Total number of episodes, test split included."""
+        return sum(g.episodes for g in self.groups)
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.episodes // self.shard_episodes)
+
+    def cloth_config(self) -> ClothConfig:
+        """The environment configuration: defaults with the recipe's overrides."""
+        return ClothConfig.from_dict({**ClothConfig().to_dict(), **self.env, "max_steps": self.steps})
+
+    def to_dict(self) -> dict:
+        """Plain data in the recipe file's schema (globs expanded): `parse_recipe` reads it back."""
+        data = asdict(self)
+        data["image_keys"] = list(self.image_keys)
+        data["groups"] = [
+            {"episodes": g.episodes, "start": g.start, "min_nc": g.min_nc,
+             "policies": [{"policy": list(p.names), "fraction": p.fraction, "params": dict(p.params)}
+                          for p in g.policies]}
+            for g in self.groups
+        ]
+        return data
+
+    def content_hash(self) -> str:
+        """SHA-256 of the canonical JSON of the recipe."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+    def plan(self) -> list[EpisodeSpec]:
+        """Every episode of the recipe in order: groups allocated by largest remainder, then shuffled with
+        the recipe seed; the last `test_episodes` form the world-model test split."""
+        entries = []
+        for g_index, group in enumerate(self.groups):
+            counts = _allocate(group.episodes, [p.fraction for p in group.policies])
+            for share, count in zip(group.policies, counts):
+                for name, n in zip(share.names, _allocate(count, [1.0] * len(share.names))):
+                    entries += [(name, share.params, g_index, group)] * n
+        order = np.random.default_rng([self.seed, 0xC0FFEE]).permutation(len(entries))
+        first_test = len(entries) - self.test_episodes
+        specs = []
+        for index, k in enumerate(order):
+            name, params, g_index, group = entries[k]
+            seed = int(np.random.SeedSequence([self.seed, index]).generate_state(1)[0])
+            specs.append(EpisodeSpec(index, name, dict(params), g_index, group.start, group.min_nc, seed,
+                                     "test" if index >= first_test else "train"))
+        return specs
+
+
+def _allocate(total: int, weights: list[float]) -> list[int]:
+    """Split `total` in proportion to `weights` by largest remainder (ties to the earlier entry)."""
+    w = np.asarray(weights, dtype=np.float64)
+    exact = total * w / w.sum()
+    counts = np.floor(exact).astype(int)
+    for k in np.argsort(-(exact - counts), kind="stable")[: total - counts.sum()]:
+        counts[k] += 1
+    return counts.tolist()
+
+
+def _require(ok: bool, where: str, message: str) -> None:
+    if not ok:
+        raise RecipeError(f"recipe field {where!r}: {message}")
+
+
+def _expand(pattern: str, where: str, registry: list[str]) -> list[str]:
+    names = sorted(fnmatch.filter(registry, pattern)) if any(c in pattern for c in "*?[") else [pattern]
+    _require(bool(names) and all(n in registry for n in names), where,
+             f"unknown policy {pattern!r}; known: {', '.join(registry)}")
+    return names
+
+
+def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
+    """Validate plain data into a Recipe; every error names the field."""
+    if registry is None:
+        from clothflat.experts import POLICIES
+
+        registry = sorted(POLICIES)
+    _require(isinstance(data, dict), "<top>", "a recipe is a mapping")
+    unknown = sorted(set(data) - _TOP_FIELDS)
+    _require(not unknown, unknown[0] if unknown else "", "unknown field")
+    for key in ("name", "version", "seed", "groups"):
+        _require(key in data, key, "missing")
+    _require(isinstance(data["name"], str) and data["name"].strip() != "", "name", "must be a non-empty string")
+    version = str(data["version"]).removeprefix("v")
+    _require(bool(SEMVER.match(version)), "version", f"{data['version']!r} is not semver X.Y.Z")
+    seed = data["seed"]
+    _require(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed", f"{seed!r} is not an int >= 0")
+    steps = data.get("steps", 20)
+    _require(isinstance(steps, int) and steps >= 1, "steps", f"{steps!r} is not an int >= 1")
+    storage = data.get("storage", "image")
+    _require(storage in STORAGES, "storage", f"{storage!r} is not one of {STORAGES}")
+    keys = tuple(data.get("image_keys", IMAGE_KEYS))
+    _require(len(keys) > 0 and set(keys) <= set(IMAGE_KEYS) and len(set(keys)) == len(keys), "image_keys",
+             f"{list(keys)!r} must be distinct names from {IMAGE_KEYS}")
+    shard = data.get("shard_episodes", 50)
+    _require(isinstance(shard, int) and shard >= 1, "shard_episodes", f"{shard!r} is not an int >= 1")
+    env = data.get("env", {}) or {}
+    _require(isinstance(env, dict), "env", "must be a mapping of ClothConfig fields")
+    try:
+        ClothConfig.from_dict({**ClothConfig().to_dict(), **env})
+    except (TypeError, ValueError) as err:
+        raise RecipeError(f"recipe field 'env': {err}") from None
+    states = data.get("states", "dev")
+    _require(isinstance(states, str) and states != "eval", "states",
+             f"{states!r}: use 'dev', 'all' or a bank path (the eval states are reserved)")
+    groups_data = data["groups"]
+    _require(isinstance(groups_data, list) and len(groups_data) > 0, "groups", "must be a non-empty list")
+    groups = tuple(_parse_group(g, f"groups[{i}]", registry) for i, g in enumerate(groups_data))
+    total = sum(g.episodes for g in groups)
+    test = data.get("test_episodes", 0)
+    _require(isinstance(test, int) and 0 <= test < total, "test_episodes", f"{test!r} must be in [0, {total})")
+    return Recipe(data["name"], version, seed, steps, storage, keys, shard, env, states, test, groups,
+                  str(data.get("description", "")))
+
+
+def _parse_group(g: dict, where: str, registry: list[str]) -> Group:
+    _require(isinstance(g, dict), where, "must be a mapping")
+    unknown = sorted(set(g) - _GROUP_FIELDS)
+    _require(not unknown, f"{where}.{unknown[0]}" if unknown else where, "unknown field")
+    episodes = g.get("episodes")
+    _require(isinstance(episodes, int) and episodes >= 1, f"{where}.episodes", f"{episodes!r} is not an int >= 1")
+    start = g.get("start", "crumpled")
+    _require(start in STARTS, f"{where}.start", f"{start!r} is not one of {STARTS}")
+    min_nc = g.get("min_nc", 0.85 if start == "flattened" else 0.0)
+    _require(isinstance(min_nc, (int, float)) and 0 <= min_nc < 1, f"{where}.min_nc", f"{min_nc!r} not in [0, 1)")
+    entries = g.get("policies")
+    _require(isinstance(entries, list) and len(entries) > 0, f"{where}.policies", "must be a non-empty list")
+    shares = []
+    for k, e in enumerate(entries):
+        at = f"{where}.policies[{k}]"
+        _require(isinstance(e, dict), at, "must be a mapping with policy and fraction")
+        unknown = sorted(set(e) - _ENTRY_FIELDS)
+        _require(not unknown, f"{at}.{unknown[0]}" if unknown else at, "unknown field")
+        raw = e.get("policy")
+        raw = [raw] if isinstance(raw, str) else raw
+        _require(isinstance(raw, list) and raw and all(isinstance(n, str) for n in raw), f"{at}.policy",
+                 "must be a policy name or a list of names (globs allowed)")
+        names = tuple(n for pattern in raw for n in _expand(pattern, f"{at}.policy", registry))
+        fraction = e.get("fraction")
+        _require(isinstance(fraction, (int, float)) and 0 < fraction <= 1, f"{at}.fraction",
+                 f"{fraction!r} not in (0, 1]")
+        params = e.get("params", {}) or {}
+        _require(isinstance(params, dict), f"{at}.params", "must be a mapping")
+        shares.append(PolicyShare(names, float(fraction), params))
+    total = sum(s.fraction for s in shares)
+    _require(abs(total - 1.0) < 1e-6, f"{where}.policies", f"fractions sum to {total:.6g}, not 1")
+    return Group(episodes, start, float(min_nc), tuple(shares))
+
+
+def load_recipe(path_or_name: str | Path) -> Recipe:
+    """Load a recipe file, or a shipped recipe by name (tiny, small, mix56k)."""
+    path = Path(path_or_name)
+    if not path.exists() and not path.suffix:
+        path = recipes_dir() / f"{path_or_name}.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"no recipe {path_or_name!r} (looked for {path})")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise RecipeError(f"recipe {path} is not valid YAML: {err}") from None
+    return parse_recipe(data)
+
+
+def recipes_dir() -> Path:
+    """The repository's `datasets/` folder of shipped recipes."""
+    return Path(__file__).resolve().parents[2] / "datasets"

@@ -1,0 +1,39 @@
+"""The common base of the scripted experts: seed, env geometry, action noise and the no-op."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from clothflat.env.config import ClothConfig
+from clothflat.experts.geometry import corner_ids, noop_point, to_action
+
+
+class Expert:
+    """A seeded policy `policy(obs, info) -> float32 (4,)` with uniform action noise of `noise` per
+    coordinate (pixel units, clipped to [-1, 1]); subclasses implement `__call__` and may extend `reset`."""
+
+    def __init__(self, seed: int = 0, config: ClothConfig | None = None, noise: float = 0.0):
+        self.rng = np.random.default_rng(seed)
+        self.config = config or ClothConfig()
+        self.noise = float(noise)
+        self.flat = self.config.flat_positions()
+        self.corner_ids = corner_ids(self.config.resolution)
+
+    def reset(self) -> None:
+        """Start of an episode: nothing to clear by default."""
+
+    def finish(self, action: np.ndarray) -> np.ndarray:
+        """Add the noise, clip to [-1, 1], cast to float32."""
+        action = np.asarray(action, dtype=np.float64)
+        if self.noise > 0:
+            action = action + self.rng.uniform(-self.noise, self.noise, 4)
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def act(self, pick_xy: np.ndarray, place_xy: np.ndarray) -> np.ndarray:
+        """The action picking at world point `pick_xy` and placing at `place_xy`."""
+        return self.finish(to_action(pick_xy, place_xy, self.config))
+
+    def noop(self, vertices: np.ndarray) -> np.ndarray:
+        """A mis-pick far from the cloth: nothing moves."""
+        p = noop_point(vertices, self.config)
+        return self.finish(np.r_[p, p])

@@ -1,0 +1,27 @@
+# tiny: tens of episodes with the paper's proportions, for tests and the demo (about 2 minutes on 2 cores).
+name: tiny
+version: 1.0.0
+description: The paper's data mixture in miniature (24 episodes of 10 steps).
+seed: 0
+steps: 10
+storage: image
+image_keys: [rgb, depth, mask]
+shard_episodes: 6
+states: dev
+test_episodes: 2
+groups:
+  - episodes: 20
+    start: crumpled
+    policies:
+      - {policy: random, fraction: 0.1}
+      - {policy: corner, fraction: 0.1}
+      - {policy: [oracle, "fold-*"], fraction: 0.4}
+      - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
+      - {policy: mix, fraction: 0.1}
+  - episodes: 4
+    start: flattened
+    min_nc: 0.85
+    policies:
+      - {policy: oracle, fraction: 0.2}
+      - {policy: noisy-oracle, fraction: 0.2}
+      - {policy: small-drag, fraction: 0.6}

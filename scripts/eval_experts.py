@@ -1,0 +1,84 @@
+"""Mean NC per tier at steps 5, 10 and 20 for scripted experts on the eval bank (a markdown table).
+
+    python scripts/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.experts import POLICIES, make_policy  # noqa: E402
+
+REPORT_STEPS = (5, 10, 20)
+
+
+def run_episode(env: ClothFlattenEnv, policy, state: dict, steps: int) -> np.ndarray:
+    """NC after each step of one episode (index 0 = the initial NC)."""
+    policy.reset()
+    obs, info = env.reset(options={"state": state})
+    nc = [info["nc"]]
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(policy(obs, info))
+        nc.append(info["nc"])
+    return np.array(nc)
+
+
+def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed: int) -> dict:
+    """{policy: {tier: (episodes, steps + 1) NC}} on the first `per_tier` eval states of each tier."""
+    bank = load_states("eval")
+    env = ClothFlattenEnv()
+    results = {}
+    try:
+        for name in names:
+            results[name] = {}
+            start = time.perf_counter()
+            for tier in tiers:
+                idx = np.flatnonzero(bank.tier == tier)[:per_tier]
+                results[name][tier] = np.stack(
+                    [run_episode(env, make_policy(name, seed=seed + int(i)), bank[int(i)], steps) for i in idx])
+            print(f"# {name}: {time.perf_counter() - start:.0f} s", flush=True)
+    finally:
+        env.close()
+    return results
+
+
+def table(results: dict, steps: int) -> str:
+    """Markdown: one row per policy and tier, plus tiers 2-4 and all tiers pooled."""
+    cols = [s for s in REPORT_STEPS if s <= steps]
+    lines = ["| policy | tier | episodes | NC0 | " + " | ".join(f"step {s}" for s in cols) + " |",
+             "|---|---|---|---|" + "---|" * len(cols)]
+    for name, per_tier in results.items():
+        groups = [(str(t), nc) for t, nc in per_tier.items()]
+        hard = [nc for t, nc in per_tier.items() if t >= 2]
+        if hard:
+            groups.append(("2-4", np.concatenate(hard)))
+        groups.append(("all", np.concatenate(list(per_tier.values()))))
+        for label, nc in groups:
+            values = " | ".join(f"{nc[:, s].mean():.3f}" for s in cols)
+            lines.append(f"| {name} | {label} | {len(nc)} | {nc[:, 0].mean():.3f} | {values} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policies", nargs="+", default=["oracle"], help=f"any of {sorted(POLICIES)}")
+    parser.add_argument("--per-tier", type=int, default=20, help="eval states per tier (the bank has 20)")
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--tiers", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--seed", type=int, default=0, help="policy seed = seed + state index")
+    args = parser.parse_args()
+    unknown = [p for p in args.policies if p not in POLICIES]
+    if unknown:
+        parser.error(f"unknown policies {unknown}; choose from {sorted(POLICIES)}")
+    print(table(evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed), args.steps))
+
+
+if __name__ == "__main__":
+    main()
