@@ -43,7 +43,11 @@ def check_dataset(root: str | Path) -> dict:
         problems.append(f"policy counts differ from the recipe's plan (actual, planned): {diff}")
     nan_counts: dict[str, int] = {}
     for path in sorted((root / "data").rglob("*.parquet")):
-        table = pq.read_table(path, columns=[c for c in NUMERIC_COLUMNS])
+        try:
+            table = pq.read_table(path, columns=list(NUMERIC_COLUMNS))
+        except Exception as err:  # noqa: BLE001 - a damaged file is a finding, not a crash
+            problems.append(f"cannot read {path.relative_to(root)}: {type(err).__name__}: {err}")
+            continue
         for column in NUMERIC_COLUMNS:
             values = np.asarray(table.column(column).to_pylist(), dtype=np.float64)
             nan_counts[column] = nan_counts.get(column, 0) + int((~np.isfinite(values)).sum())

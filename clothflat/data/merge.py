@@ -41,6 +41,7 @@ def merge_shards(recipe: Recipe, out: Path) -> Path:
         records += [json.loads(line) for line in (shard / EPISODES_META).read_text().splitlines() if line]
     (tmp / EPISODES_META).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
     _set_splits(tmp, recipe)
+    _canonical_json(tmp / "meta" / "stats.json")
     meta = dataset_metadata(recipe)
     (tmp / "README.md").write_text(dataset_card(recipe, meta, records))
     for entry in sorted(p.name for p in tmp.iterdir()):
@@ -49,6 +50,11 @@ def merge_shards(recipe: Recipe, out: Path) -> Path:
     write_json(out / CLOTHFLAT_META, meta)  # last: marks the dataset complete
     shutil.rmtree(shards_dir)
     return out
+
+
+def _canonical_json(path: Path) -> None:
+    """Rewrite with sorted keys: LeRobot's aggregated stats follow set order, which varies by process."""
+    write_json(path, json.loads(path.read_text()))
 
 
 def _set_splits(root: Path, recipe: Recipe) -> None:

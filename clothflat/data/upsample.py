@@ -67,13 +67,13 @@ def _transformed_episode(cache, e: int, k: int, flip: bool) -> dict:
     rows = slice(start, start + length)
     episode = {}
     for key in cache.image_keys:
-        images = torch.from_numpy(np.asarray(cache.arrays[key][rows]))
+        images = torch.from_numpy(np.array(cache.arrays[key][rows]))
         chw = images.unsqueeze(1) if images.ndim == 3 else images.permute(0, 3, 1, 2)
         out = transform_image(chw, k, flip)
         episode[key] = (out[:, 0] if images.ndim == 3 else out.permute(0, 2, 3, 1)).numpy()
     if "mask" in episode:
         episode["mask"] = episode["mask"].astype(bool)
-    action = torch.from_numpy(np.asarray(cache.arrays["action"][rows][:-1]))
+    action = torch.from_numpy(np.array(cache.arrays["action"][rows][:-1]))
     episode["action"] = transform_action(action, k, flip).numpy()
     episode["reward"] = np.asarray(cache.arrays["reward"][rows][:-1])
     episode["mispick"] = np.asarray(cache.arrays["mispick"][rows][:-1])

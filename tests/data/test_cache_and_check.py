@@ -1,0 +1,59 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from clothflat.cli import main
+from clothflat.data.cache import build_cache
+from clothflat.data.check import check_dataset
+
+
+def test_cache_matches_stock_lerobot_frames(dataset):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    cache = build_cache(dataset, progress=False)
+    ds = LeRobotDataset("clothflat/unit", root=dataset, video_backend="pyav")
+    assert len(cache) == len(ds)
+    for i in (0, 5, len(ds) - 1):
+        item = ds[i]
+        rgb = (item["observation.images.rgb"].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        assert np.array_equal(cache.arrays["rgb"][i], rgb)
+        assert np.allclose(cache.arrays["depth"][i][..., 0] * 1000, item["observation.images.depth"][0].numpy())
+        assert np.allclose(cache.arrays["action"][i], item["action"].numpy())
+
+
+def test_sequences_stay_inside_one_episode_and_pad_past_its_end(dataset):
+    cache = build_cache(dataset, progress=False)
+    batch = cache.sample(64, 6, np.random.default_rng(0))
+    assert batch["rgb"].shape == (64, 6, 64, 64, 3)
+    assert (batch["episode_index"] == batch["episode_index"][:, :1]).all()
+    frames = batch["frame_index"]
+    real = ~batch["is_pad"]
+    assert (np.diff(frames, axis=1)[real[:, 1:]] == 1).all()
+    assert batch["is_pad"][:, -2:].all() and not batch["is_pad"][:, :4].any()  # episodes hold 4 frames
+    short = cache.sample(64, 2, np.random.default_rng(1))
+    assert not short["is_pad"].any() and len(np.unique(short["frame_index"][:, 0])) == 3
+
+
+def test_check_passes_a_good_dataset_and_flags_damage(dataset, tmp_path, capsys):
+    report = check_dataset(dataset)
+    assert report["problems"] == [] and report["frames"] == 20
+    assert report["policy_fractions"] == {"corner-pull": 0.4, "random": 0.6}
+    assert main(["dataset", "check", str(dataset)]) == 0
+    assert "ok" in capsys.readouterr().out
+    damaged = tmp_path / "damaged"
+    shutil.copytree(dataset, damaged)
+    info_path = damaged / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    info["total_frames"] = 19
+    info_path.write_text(json.dumps(info))
+    parquet = next((damaged / "data").rglob("*.parquet"))
+    parquet.write_bytes(parquet.read_bytes()[:100])
+    problems = check_dataset(damaged)["problems"]
+    assert any("19 frames" in p for p in problems)
+    assert any(parquet.name in p for p in problems)
+    assert any("stock LeRobotDataset failed" in p for p in problems)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["dataset", "check", str(damaged)])
+    assert exit_info.value.code == 1 and "PROBLEM" in capsys.readouterr().out

@@ -1,0 +1,73 @@
+import copy
+from collections import Counter
+
+import pytest
+
+from clothflat.data.recipe import RecipeError, parse_recipe
+
+from .conftest import SMALL_RECIPE
+
+REGISTRY = ["corner", "fold-a", "fold-b", "mix", "noisy-fold-a", "noisy-fold-b", "noisy-oracle", "oracle",
+            "random", "small-drag"]
+
+
+def _with(path, value):
+    data = copy.deepcopy(SMALL_RECIPE)
+    target = data
+    for key in path[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[path[-1]]
+    else:
+        target[path[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize("path, value, field", [
+    (("version",), "1.0", "version"),
+    (("seed",), -1, "seed"),
+    (("seed",), KeyError, "seed"),
+    (("storage",), "tape", "storage"),
+    (("image_keys",), ["rgb", "ir"], "image_keys"),
+    (("steps",), 0, "steps"),
+    (("groups", 0, "policies", 0, "policy"), "teleport", "groups[0].policies[0].policy"),
+    (("groups", 0, "policies", 0, "fraction"), 0.7, "groups[0].policies"),
+    (("groups", 1, "start"), "folded", "groups[1].start"),
+    (("groups", 0, "episodes"), 0, "groups[0].episodes"),
+    (("test_episodes",), 99, "test_episodes"),
+    (("colour",), "red", "colour"),
+    (("env",), {"resolution": 1}, "env"),
+    (("states",), "eval", "states"),
+])
+def test_malformed_recipes_fail_naming_the_field(path, value, field):
+    with pytest.raises(RecipeError) as err:
+        parse_recipe(_with(path, value))
+    assert repr(field) in str(err.value) or field in str(err.value)
+
+
+def test_plan_is_deterministic_with_exact_proportions_and_a_test_split():
+    data = {"name": "p", "version": "1.0.0", "seed": 1, "test_episodes": 100, "groups": [
+        {"episodes": 50100, "policies": [
+            {"policy": "random", "fraction": 0.1}, {"policy": "corner", "fraction": 0.1},
+            {"policy": ["oracle", "fold-*"], "fraction": 0.4},
+            {"policy": ["noisy-oracle", "noisy-fold-*"], "fraction": 0.3}, {"policy": "mix", "fraction": 0.1}]},
+        {"episodes": 6000, "start": "flattened", "policies": [
+            {"policy": "oracle", "fraction": 0.2}, {"policy": "noisy-oracle", "fraction": 0.2},
+            {"policy": "small-drag", "fraction": 0.6}]}]}
+    recipe = parse_recipe(data, registry=REGISTRY)
+    plan = recipe.plan()
+    assert len(plan) == 56100 and plan == parse_recipe(data, registry=REGISTRY).plan()
+    counts = Counter((s.group, s.policy) for s in plan)
+    assert counts[(0, "random")] == 5010 and counts[(0, "mix")] == 5010
+    assert counts[(0, "oracle")] + counts[(0, "fold-a")] + counts[(0, "fold-b")] == 20040
+    assert counts[(1, "small-drag")] == 3600 and counts[(1, "oracle")] == 1200
+    assert sum(s.split == "test" for s in plan) == 100 and all(s.split == "test" for s in plan[-100:])
+    assert len({s.seed for s in plan}) == len(plan)
+    assert all(s.min_nc == 0.85 for s in plan if s.group == 1)
+    # shuffled: the first 1000 episodes already hold every policy
+    assert {s.policy for s in plan[:1000]} == set(REGISTRY) - {"corner-pull"}
+
+
+def test_round_trip_through_to_dict(recipe):
+    assert parse_recipe(recipe.to_dict()) == recipe
+    assert parse_recipe(recipe.to_dict()).content_hash() == recipe.content_hash()
