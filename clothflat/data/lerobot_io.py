@@ -71,6 +71,24 @@ def _image(key: str, value: np.ndarray) -> np.ndarray:
     return value
 
 
+def observation_to_lerobot(obs: dict, keys: tuple[str, ...] = ("rgb", "depth", "mask")) -> dict:
+    """An env observation as LeRobot would load it from a dataset: float tensors (1, C, H, W), RGB and
+    mask in [0, 1] (mask as 3 channels), depth in millimetres."""
+    import torch
+
+    out = {}
+    for key in keys:
+        value = np.asarray(obs[key])
+        if key == "rgb":
+            tensor = torch.from_numpy(value).permute(2, 0, 1).float() / 255.0
+        elif key == "depth":
+            tensor = torch.from_numpy(value).permute(2, 0, 1).float() * 1000.0
+        else:
+            tensor = torch.from_numpy(value.astype(np.float32))[None].expand(3, -1, -1)
+        out[IMAGE_FEATURE[key]] = tensor.unsqueeze(0).contiguous()
+    return out
+
+
 def write_json(path: Path, data) -> None:
     """Write JSON atomically (temp file, then rename)."""
     tmp = path.with_name(path.name + ".tmp")

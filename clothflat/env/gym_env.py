@@ -107,7 +107,7 @@ class ClothFlattenEnv(gym.Env):
             self.unstable_count += 1
             unstable, mispick, vertex, sim_steps = True, False, -1, 0
         nc = self._current_nc()
-        reward = self._reward(self._nc, nc, a, mispick)
+        reward = float(self._reward(self._nc, nc, a, mispick))
         self._nc = nc
         self._step += 1
         self._obs = self._observe()

@@ -12,21 +12,28 @@ LARGE_ACTION = 0.7
 FLAT_NC = 0.98
 
 
-def paper_reward(nc: float, next_nc: float, action: np.ndarray, mispick: bool = False) -> float:
+def paper_reward(nc, next_nc, action, mispick=False):
     """PlaNet-ClothPick's reward (reference section 2): ΔNC, then penalties and bonus, later rules winning.
 
-    `mispick` is unused: the paper detects a mis-pick from the coverage change alone.
+    Works elementwise on floats, numpy arrays or torch tensors (actions (..., 4)), so the planner can
+    score a batch with the same rule. `mispick` is unused: the paper detects a mis-pick from the
+    coverage change alone.
     """
-    reward = next_nc - nc
-    if abs(next_nc - nc) < 1e-4 and next_nc < 1.0:
-        reward = PENALTY
-    if np.max(np.abs(action)) > LARGE_ACTION:
-        reward = PENALTY
-    if nc > FLAT_NC and next_nc < FLAT_NC:
-        reward = PENALTY
-    if next_nc > FLAT_NC:
-        reward = BONUS
-    return float(reward)
+    xp, absmax = _array_namespace(next_nc, action)
+    delta = next_nc - nc
+    reward = xp.where((abs(delta) < 1e-4) & (next_nc < 1.0), PENALTY, delta)
+    reward = xp.where(absmax > LARGE_ACTION, PENALTY, reward)
+    reward = xp.where((nc > FLAT_NC) & (next_nc < FLAT_NC), PENALTY, reward)
+    return xp.where(next_nc > FLAT_NC, BONUS, reward)
+
+
+def _array_namespace(value, action):
+    """numpy or torch, and max |action| over the last axis, for either kind of input."""
+    if type(value).__module__.startswith("torch"):
+        import torch
+
+        return torch, action.abs().amax(-1)
+    return np, np.max(np.abs(action), axis=-1)
 
 
 def nc_reward(nc: float, next_nc: float, action: np.ndarray, mispick: bool = False) -> float:

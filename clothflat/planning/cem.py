@@ -1,0 +1,82 @@
+"""The cross-entropy method over pick-and-place action sequences (H, 4) in [-1, 1].
+
+ClothMaskPick-MPC (Kadi & Terzić) keeps, each iteration, only the samples whose first pick falls on the
+cloth mask, scores them, and refits a diagonal Gaussian to a fixed number of elites; MPC-CEM is the same
+without the mask. It returns the final mean, or the last iteration's best sample where that mean's pick
+has left the mask (the mean of points on a concave mask need not lie on it). The planner knows nothing of the model: it takes a `score(actions (N, H, 4)) -> (N,)`
+and, optionally, a mask (H_img, W_img) bool tensor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass
+class CEMConfig:
+    """CEM options (reference section 4 defaults)."""
+
+    population: int = 5000
+    iterations: int = 100
+    elite_fraction: float = 0.1  # elites = round(population * fraction), a fixed count
+    horizon: int = 1
+    init_std: float = 1.0
+    returns: str = "mean"  # "mean": the final mean; "best": the best sample seen
+    mask_pick: bool = True  # ClothMaskPick restriction (False: plain MPC-CEM)
+
+    def __post_init__(self):
+        if self.returns not in ("mean", "best"):
+            raise ValueError(f"returns must be 'mean' or 'best', got {self.returns!r}")
+        if self.population < 2 or self.iterations < 1 or self.horizon < 1:
+            raise ValueError(f"population >= 2, iterations >= 1, horizon >= 1 needed, got {self}")
+        if not 0 < self.elite_fraction <= 1:
+            raise ValueError(f"elite_fraction must be in (0, 1], got {self.elite_fraction}")
+
+    @property
+    def elites(self) -> int:
+        return max(2, round(self.population * self.elite_fraction))
+
+
+def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Whether pixel-space points (N, 2) fall on mask pixels (col = (x+1) W/2, row = (y+1) H/2, clipped)."""
+    height, width = mask.shape
+    col = ((points[:, 0] + 1) * width / 2).long().clamp(0, width - 1)
+    row = ((points[:, 1] + 1) * height / 2).long().clamp(0, height - 1)
+    return mask[row, col]
+
+
+def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,
+             generator: torch.Generator | None = None, device: torch.device | str = "cpu",
+             trace: list | None = None) -> torch.Tensor:
+    """Optimise an action sequence (H, 4); `trace`, if given, receives (samples, elite indices) per iteration."""
+    c = config
+    mean = torch.zeros(c.horizon, 4, device=device)
+    std = torch.full((c.horizon, 4), c.init_std, device=device)
+    restrict = c.mask_pick and mask is not None and bool(mask.any())
+    best_score, best, last_best = -float("inf"), mean.clone(), None
+    for _ in range(c.iterations):
+        noise = torch.randn(c.population, c.horizon, 4, generator=generator, device="cpu").to(device)
+        samples = (mean + std * noise).clamp(-1, 1)
+        if restrict:
+            samples = samples[on_mask(samples[:, 0, :2], mask.to(device))]
+            if len(samples) == 0:
+                continue
+        values = score(samples).float()
+        top = torch.topk(values, min(c.elites, len(values))).indices
+        elites = samples[top]
+        mean = elites.mean(0)
+        std = elites.std(0, unbiased=False) if len(elites) > 1 else std
+        last_best = samples[top[0]].clone()
+        if values[top[0]] > best_score:
+            best_score, best = float(values[top[0]]), last_best
+        if trace is not None:
+            trace.append((samples.cpu(), top.cpu()))
+    if c.returns == "best":
+        return best
+    mean = mean.clamp(-1, 1)
+    if restrict and last_best is not None and not bool(on_mask(mean[:1, :2], mask.to(device))[0]):
+        return last_best  # the elites' mean left the mask (a concave cloth): keep the pick on the cloth
+    return mean

@@ -1,0 +1,139 @@
+"""Configuration of the PlaNet-ClothPick world-model policy (registered with LeRobot as `planet_clothpick`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+
+from clothflat.policies.planet_clothpick.world_model import expand_keys
+
+IMAGE_KEY = "observation.images.{}"
+
+
+@PreTrainedConfig.register_subclass("planet_clothpick")
+@dataclass
+class PlaNetClothPickConfig(PreTrainedConfig):
+    """PlaNet-ClothPick (Kadi & Terzić): an RSSM trained offline on pick-and-place episodes, acting with
+    ClothMaskPick-MPC. Defaults are the authors' configuration (reference sections 3 and 4).
+
+    I/O: `inputs` is rgb, depth or rgbd; `outputs` any of rgb, depth, mask, rgbd joined by '+'
+    (e.g. RGB2Mask = inputs rgb, outputs mask).
+    Model: `deter`, `stoch`, `hidden`, `embedding` sizes, `cnn_depth` (channels of the first conv),
+    `min_std` of the Gaussians; `head` "reward" learns the reward (the paper), "nc" predicts the next NC
+    and a mis-pick logit and computes the paper's reward from them with the known rule.
+    Loss: `*_scale` weight each term (0 switches it off); KL balancing mixes KL(sg(post)||prior) and
+    KL(post||sg(prior)) by `kl_balance` with `free_nats` on the batch mean; latent overshooting over
+    `overshooting_distance` steps, its scale ramped in over `overshooting_warmup` updates; prior reward
+    learning puts the reward loss on prior states too.
+    Training: `sequence_length` frames per window; augmentation by random 90° rotations and vertical
+    flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
+    Acting: `belief` "reset" re-encodes each observation from a zero belief (the authors' code), "filter"
+    carries the belief across steps; CEM with `population` x `iterations`, `elite_fraction`,
+    `horizon`, `planner_returns` ("mean" or "best"); `mask_source` "env" (ClothMaskPick-MPC with the
+    observed mask), "model" (the decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32
+    or bf16 (autocast).
+    """
+
+    n_obs_steps: int = 1
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.IDENTITY,
+                                 "ENV": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
+    )
+    # I/O variant
+    inputs: str = "rgb"
+    outputs: str = "rgb"
+    # World model
+    deter: int = 200
+    stoch: int = 30
+    hidden: int = 200
+    embedding: int = 1024
+    cnn_depth: int = 32
+    min_std: float = 0.1
+    head: str = "reward"
+    # Loss
+    observation_scale: float = 1.0
+    reward_scale: float = 1.0
+    kl_scale: float = 1.0
+    kl_balance: float = 0.8
+    free_nats: float = 1.0
+    overshooting_distance: int = 2
+    overshooting_kl_scale: float = 0.1
+    overshooting_warmup: int = 1000
+    prior_reward_scale: float = 0.1
+    # Training
+    sequence_length: int = 50
+    augment: bool = True
+    bit_depth: int = 5
+    observation_noise: float = 0.01
+    optimizer_lr: float = 1e-3
+    optimizer_eps: float = 1e-4
+    grad_clip_norm: float = 1000.0
+    # Acting
+    belief: str = "reset"
+    population: int = 5000
+    iterations: int = 100
+    elite_fraction: float = 0.1
+    horizon: int = 1
+    planner_returns: str = "mean"
+    mask_source: str = "env"
+    planner_dtype: str = "fp32"
+    seed: int = 0
+
+    def __post_init__(self):
+        super().__post_init__()
+        choices = {"head": ("reward", "nc"), "belief": ("reset", "filter"), "planner_returns": ("mean", "best"),
+                   "mask_source": ("env", "model", "none"), "planner_dtype": ("fp32", "bf16")}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"planet_clothpick {name}={getattr(self, name)!r}; choose one of {allowed}")
+        input_keys, output_keys = expand_keys(self.inputs), expand_keys(self.outputs)
+        if not set(input_keys) <= {"rgb", "depth"}:
+            raise ValueError(f"planet_clothpick inputs={self.inputs!r}: use rgb, depth or rgbd")
+        if self.mask_source == "model" and "mask" not in output_keys:
+            raise ValueError("mask_source='model' needs a decoded mask: add 'mask' to outputs")
+        positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1}
+        for name, low in positive.items():
+            if getattr(self, name) < low:
+                raise ValueError(f"planet_clothpick {name}={getattr(self, name)} must be >= {low}")
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        return expand_keys(self.inputs)
+
+    @property
+    def output_keys(self) -> tuple[str, ...]:
+        return expand_keys(self.outputs)
+
+    @property
+    def image_keys_needed(self) -> tuple[str, ...]:
+        """Dataset image keys the model reads (inputs, outputs, and the mask when planning uses it)."""
+        keys = dict.fromkeys(self.input_keys + self.output_keys + (("mask",) if self.mask_source == "env" else ()))
+        return tuple(keys)
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, eps=self.optimizer_eps, grad_clip_norm=self.grad_clip_norm)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        if not self.input_features:
+            return
+        missing = [IMAGE_KEY.format(k) for k in self.input_keys + self.output_keys
+                   if IMAGE_KEY.format(k) not in self.input_features]
+        if missing:
+            raise ValueError(f"planet_clothpick needs dataset features {missing}")
+
+    @property
+    def observation_delta_indices(self) -> list:
+        return list(range(self.sequence_length))
+
+    @property
+    def action_delta_indices(self) -> list:
+        return list(range(self.sequence_length))
+
+    @property
+    def reward_delta_indices(self) -> list:
+        return list(range(self.sequence_length))

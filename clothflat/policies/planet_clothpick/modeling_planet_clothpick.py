@@ -1,0 +1,191 @@
+"""PlaNetClothPickPolicy: LeRobot's policy API around the world model, planning with ClothMaskPick-MPC."""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+
+from clothflat.data.augment import add_noise, quantise, random_symmetry_batch
+from clothflat.env.rewards import PENALTY, paper_reward
+from clothflat.planning import CEMConfig, cem_plan
+from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
+from clothflat.policies.planet_clothpick.rssm import RSSMState
+from clothflat.policies.planet_clothpick.world_model import LossWeights, WorldModel, to_model_images
+
+MM_PER_M = 1000.0
+
+
+def batch_images(batch: dict[str, Tensor], keys: tuple[str, ...]) -> dict[str, Tensor]:
+    """LeRobot image features (B, [T,] C, H, W), depth in mm, to (B, T, C, H, W) with depth in metres
+    and the mask as one channel in [0, 1]."""
+    out = {}
+    for key in keys:
+        x = batch[IMAGE_KEY.format(key)].float()
+        x = x.unsqueeze(1) if x.ndim == 4 else x
+        if key == "depth":
+            x = x / MM_PER_M
+        elif key == "mask":
+            x = x[:, :, :1]
+        out[key] = x
+    return out
+
+
+class OneStepScorer:
+    """Scores first actions (N, 1, 4) from one belief: everything that does not depend on the action
+    (the state's share of the first layer, the GRU's hidden-state gates) is computed once."""
+
+    def __init__(self, model: WorldModel, state: RSSMState, reward_of):
+        t = model.transition
+        stoch = t.stoch
+        weight = t.embed_state_action.weight
+        self.model, self.t, self.reward_of = model, t, reward_of
+        self.h = state.h
+        self.state_part = F.linear(state.z, weight[:, :stoch], t.embed_state_action.bias)
+        self.action_weight = weight[:, stoch:]
+        self.hidden_gates = F.linear(state.h, t.rnn.weight_hh, t.rnn.bias_hh)
+        self.prior_mean_weight = t.prior_out.weight[:stoch]
+        self.prior_mean_bias = t.prior_out.bias[:stoch]
+
+    def __call__(self, actions: Tensor) -> Tensor:
+        t = self.t
+        a = actions[:, 0]
+        x = F.relu(self.state_part + F.linear(a, self.action_weight))
+        gi = F.linear(x, t.rnn.weight_ih, t.rnn.bias_ih)
+        i_r, i_z, i_n = gi.chunk(3, -1)
+        h_r, h_z, h_n = self.hidden_gates.chunk(3, -1)
+        r = torch.sigmoid(i_r + h_r)
+        z = torch.sigmoid(i_z + h_z)
+        h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h
+        mean = F.linear(F.relu(t.embed_prior(h)), self.prior_mean_weight, self.prior_mean_bias)
+        return self.reward_of(self.model.head(torch.cat([h, mean], -1)), a)
+
+
+class PlaNetClothPickPolicy(PreTrainedPolicy):
+    """The RSSM world model; `forward` returns its training loss, `select_action` plans with CEM."""
+
+    config_class = PlaNetClothPickConfig
+    name = "planet_clothpick"
+
+    def __init__(self, config: PlaNetClothPickConfig, dataset_stats=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        c = config
+        self.model = WorldModel(c.input_keys, c.output_keys, c.deter, c.stoch, c.hidden, c.embedding, c.cnn_depth,
+                                c.min_std, head=c.head)
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        self.reset()
+
+    # --- LeRobot API ----------------------------------------------------------------------------
+    def get_optim_params(self):
+        return self.model.parameters()
+
+    def reset(self):
+        """Forget the belief and restart the planner's random stream (same seed, same actions)."""
+        self._belief: RSSMState | None = None
+        self._last_action: Tensor | None = None
+        self._planner_rng = torch.Generator().manual_seed(self.config.seed)
+        self.last_plan_trace: list = []
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Loss on windows of frames: images, `action`, `next.reward`, `observation.nc`, `*_is_pad`."""
+        c = self.config
+        keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
+        images = batch_images(batch, keys)
+        action = batch["action"].float()
+        action = action.unsqueeze(1) if action.ndim == 2 else action
+        reward = batch["next.reward"].float().reshape(action.shape[:2])
+        nc = batch["observation.nc"].float().reshape(action.shape[:2])
+        valid = torch.ones(action.shape[:2], dtype=torch.bool, device=action.device)
+        for key in ["action", *(IMAGE_KEY.format(k) for k in keys)]:
+            pad = batch.get(f"{key}_is_pad")
+            if pad is not None:
+                valid &= ~pad.bool().reshape(valid.shape)
+        if self.training and c.augment:
+            images, action = random_symmetry_batch(images, action)
+            if "rgb" in images and c.bit_depth < 8:
+                images["rgb"] = quantise(images["rgb"], c.bit_depth)
+        model_images = to_model_images(images)
+        if self.training and c.observation_noise:
+            model_images = {k: add_noise(v, c.observation_noise) for k, v in model_images.items()}
+        mispick = torch.zeros_like(valid)
+        mispick[:, :-1] = nc[:, 1:] == nc[:, :-1]  # a mis-pick moves nothing: NC is bit-identical
+        warm = min(1.0, float(self.updates) / max(c.overshooting_warmup, 1))
+        weights = LossWeights(c.observation_scale, c.reward_scale, c.kl_scale, c.kl_balance, c.free_nats,
+                              c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale)
+        terms = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
+        if self.training:
+            self.updates += 1
+        return terms["loss"], {k: float(v.detach()) for k, v in terms.items() if k != "loss"}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Plan one pick-and-place (1, 4) for the current observation."""
+        c = self.config
+        device = next(self.parameters()).device
+        batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
+        images = to_model_images(batch_images(batch, c.input_keys))
+        embed = self.model.encode(images)[:, 0]
+        t = self.model.transition
+        if c.belief == "filter" and self._belief is not None:
+            h = t.step_belief(self._belief.h, self._belief.z, self._last_action.to(device))
+        else:
+            h, _ = t.initial(embed.shape[0], device)
+        state = t.posterior(h, embed, sample=False)
+        mask = self._plan_mask(batch, state)
+        cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
+                        mask_pick=mask is not None)
+        autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
+            else contextlib.nullcontext()
+        self.last_plan_trace = []
+        with autocast:
+            plan = cem_plan(self.scorer(state), cem, mask, self._planner_rng, device, self.last_plan_trace)
+        action = plan[:1].float()
+        self._belief, self._last_action = state, action
+        return action
+
+    # --- planning helpers -----------------------------------------------------------------------
+    def scorer(self, state: RSSMState):
+        """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1)."""
+        reward_of = self._reward_function(state)
+        if self.config.horizon == 1:
+            return OneStepScorer(self.model, state, reward_of)
+
+        def score(actions: Tensor) -> Tensor:
+            n = actions.shape[0]
+            rolled = self.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), actions, sample=False)
+            out = self.model.head(rolled.features())
+            return sum(reward_of(out[:, k], actions[:, k]) for k in range(actions.shape[1]))
+
+        return score
+
+    def _reward_function(self, state: RSSMState):
+        """head outputs (N, 1 or 2) and actions (N, 4) -> rewards (N,)."""
+        if self.config.head == "reward":
+            return lambda out, action: out[:, 0]
+        nc_now = self.model.head(state.features())[:, 0]
+
+        def reward(out: Tensor, action: Tensor) -> Tensor:
+            p_mispick = torch.sigmoid(out[:, 1].float())
+            moved = paper_reward(nc_now.float(), out[:, 0].float().clamp(0, 1), action.float())
+            return p_mispick * PENALTY + (1 - p_mispick) * moved
+
+        return reward
+
+    def _plan_mask(self, batch: dict[str, Tensor], state: RSSMState) -> Tensor | None:
+        source = self.config.mask_source
+        if source == "none":
+            return None
+        if source == "env":
+            return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
+        decoded = self.model.decoders["mask"](state.features())
+        return decoded[0, 0] > 0.0  # model scale: mask - 0.5

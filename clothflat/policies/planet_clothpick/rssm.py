@@ -1,0 +1,169 @@
+"""The recurrent state-space model of PlaNet (Hafner et al. 2019) with PlaNet-ClothPick's losses.
+
+Layout as in the PlaNet reference implementations: a 4-layer conv encoder to a 1,024 embedding, a GRU
+cell transition h_t = f(h_{t-1}, z_{t-1}, a_{t-1}), a Gaussian prior p(z_t | h_t) and posterior
+q(z_t | h_t, e_t), transposed-conv decoders and MLP reward (or NC) heads on (h_t, z_t).
+Time convention: frame t holds observation t and the action a_t taken there; r_t is the reward of that
+transition and is predicted from the state at t + 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.distributions import Normal, kl_divergence
+
+
+@dataclass
+class RSSMState:
+    """Deterministic belief h, stochastic state z, and the Gaussian (mean, std) z was drawn from."""
+
+    h: torch.Tensor
+    z: torch.Tensor
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    def features(self) -> torch.Tensor:
+        return torch.cat([self.h, self.z], dim=-1)
+
+    def dist(self) -> Normal:
+        return Normal(self.mean, self.std)
+
+
+def stack_states(states: list[RSSMState], dim: int = 1) -> RSSMState:
+    """Stack per-step states along a new time dimension."""
+    return RSSMState(*(torch.stack([getattr(s, f) for s in states], dim) for f in ("h", "z", "mean", "std")))
+
+
+class ConvEncoder(nn.Module):
+    """(B, C, 64, 64) in [-0.5, 0.5] -> (B, embedding)."""
+
+    def __init__(self, channels: int, depth: int = 32, embedding: int = 1024):
+        super().__init__()
+        self.convs = nn.Sequential(
+            nn.Conv2d(channels, depth, 4, 2), nn.ReLU(),
+            nn.Conv2d(depth, 2 * depth, 4, 2), nn.ReLU(),
+            nn.Conv2d(2 * depth, 4 * depth, 4, 2), nn.ReLU(),
+            nn.Conv2d(4 * depth, 8 * depth, 4, 2), nn.ReLU(),
+            nn.Flatten(),
+        )
+        flat = 8 * depth * 2 * 2
+        self.fc = nn.Identity() if flat == embedding else nn.Linear(flat, embedding)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.convs(x))
+
+
+class ConvDecoder(nn.Module):
+    """(B, features) -> (B, C, 64, 64)."""
+
+    def __init__(self, features: int, channels: int, depth: int = 32, embedding: int = 1024):
+        super().__init__()
+        self.embedding = embedding
+        self.fc = nn.Linear(features, embedding)
+        self.deconvs = nn.Sequential(
+            nn.ConvTranspose2d(embedding, 4 * depth, 5, 2), nn.ReLU(),
+            nn.ConvTranspose2d(4 * depth, 2 * depth, 5, 2), nn.ReLU(),
+            nn.ConvTranspose2d(2 * depth, depth, 6, 2), nn.ReLU(),
+            nn.ConvTranspose2d(depth, channels, 6, 2),
+        )
+
+    def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.deconvs(self.fc(feats).view(-1, self.embedding, 1, 1))
+
+
+def mlp_head(features: int, hidden: int, out: int = 1, layers: int = 3) -> nn.Sequential:
+    """`layers` linear layers with ReLU between them."""
+    mods: list[nn.Module] = []
+    width = features
+    for _ in range(layers - 1):
+        mods += [nn.Linear(width, hidden), nn.ReLU()]
+        width = hidden
+    mods.append(nn.Linear(width, out))
+    return nn.Sequential(*mods)
+
+
+class Transition(nn.Module):
+    """The RSSM's recurrent core: prior and posterior over z."""
+
+    def __init__(self, deter: int, stoch: int, hidden: int, action: int, embedding: int, min_std: float):
+        super().__init__()
+        self.deter, self.stoch, self.min_std = deter, stoch, min_std
+        self.embed_state_action = nn.Linear(stoch + action, deter)
+        self.rnn = nn.GRUCell(deter, deter)
+        self.embed_prior = nn.Linear(deter, hidden)
+        self.prior_out = nn.Linear(hidden, 2 * stoch)
+        self.embed_posterior = nn.Linear(deter + embedding, hidden)
+        self.posterior_out = nn.Linear(hidden, 2 * stoch)
+
+    def _gaussian(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, raw_std = out.chunk(2, dim=-1)
+        return mean, F.softplus(raw_std) + self.min_std
+
+    def initial(self, batch: int, device, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+        """Zero belief and state."""
+        return (torch.zeros(batch, self.deter, device=device, dtype=dtype),
+                torch.zeros(batch, self.stoch, device=device, dtype=dtype))
+
+    def step_belief(self, h: torch.Tensor, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """h_t from (h_{t-1}, z_{t-1}, a_{t-1})."""
+        x = F.relu(self.embed_state_action(torch.cat([z, action], dim=-1)))
+        return self.rnn(x, h)
+
+    def prior(self, h: torch.Tensor, sample: bool = True) -> RSSMState:
+        mean, std = self._gaussian(self.prior_out(F.relu(self.embed_prior(h))))
+        z = mean + std * torch.randn_like(std) if sample else mean
+        return RSSMState(h, z, mean, std)
+
+    def posterior(self, h: torch.Tensor, embed: torch.Tensor, sample: bool = True) -> RSSMState:
+        mean, std = self._gaussian(self.posterior_out(F.relu(self.embed_posterior(torch.cat([h, embed], -1)))))
+        z = mean + std * torch.randn_like(std) if sample else mean
+        return RSSMState(h, z, mean, std)
+
+    def observe(self, embeds: torch.Tensor, actions: torch.Tensor, sample: bool = True,
+                start: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[RSSMState, RSSMState]:
+        """Filter a sequence: embeds (B, T, E), actions (B, T, A) -> posterior and prior states (B, T, ...).
+
+        Step 0 starts from `start` (default zeros) with a zero action; step t > 0 uses a_{t-1}.
+        """
+        batch, steps = embeds.shape[:2]
+        h, z = start if start is not None else self.initial(batch, embeds.device, embeds.dtype)
+        posts, priors = [], []
+        for t in range(steps):
+            if t > 0 or start is not None:
+                prev_action = actions[:, t - 1] if t > 0 else torch.zeros_like(actions[:, 0])
+                h = self.step_belief(h, z, prev_action)
+            prior = self.prior(h, sample)
+            post = self.posterior(h, embeds[:, t], sample)
+            z = post.z
+            posts.append(post)
+            priors.append(prior)
+        return stack_states(posts), stack_states(priors)
+
+    def imagine(self, h: torch.Tensor, z: torch.Tensor, actions: torch.Tensor, sample: bool = True) -> RSSMState:
+        """Open-loop prior rollout from (h, z) under actions (B, H, A) -> states (B, H, ...)."""
+        states = []
+        for t in range(actions.shape[1]):
+            h = self.step_belief(h, z, actions[:, t])
+            state = self.prior(h, sample)
+            z = state.z
+            states.append(state)
+        return stack_states(states)
+
+
+def balanced_kl(post: RSSMState, prior: RSSMState, alpha: float, free_nats: float,
+                mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """KL balancing (DreamerV2): alpha * KL(sg(post) || prior) + (1 - alpha) * KL(post || sg(prior)),
+    each term's batch mean floored at `free_nats`. Returns (loss, the plain KL's mean) for logging."""
+    def kl(p_mean, p_std, q_mean, q_std):
+        value = kl_divergence(Normal(p_mean, p_std), Normal(q_mean, q_std)).sum(-1)
+        return value[mask].mean() if mask is not None else value.mean()
+
+    lhs = kl(post.mean.detach(), post.std.detach(), prior.mean, prior.std)  # trains the prior
+    rhs = kl(post.mean, post.std, prior.mean.detach(), prior.std.detach())  # regularises the posterior
+    floor = torch.as_tensor(free_nats, device=lhs.device, dtype=lhs.dtype)
+    loss = alpha * torch.maximum(lhs, floor) + (1 - alpha) * torch.maximum(rhs, floor)
+    return loss, lhs.detach()

@@ -1,0 +1,157 @@
+"""PlaNet-ClothPick's world model: image I/O variants around the RSSM, and its training loss."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from clothflat.policies.planet_clothpick.rssm import (
+    ConvDecoder, ConvEncoder, RSSMState, Transition, balanced_kl, mlp_head,
+)
+
+CHANNELS = {"rgb": 3, "depth": 1, "mask": 1}
+TABLE_DEPTH = 1.0  # metres from the camera
+DEPTH_SCALE = 0.1  # metres of cloth height mapped to one unit
+
+
+def expand_keys(spec: str) -> tuple[str, ...]:
+    """'rgbd' -> ('rgb', 'depth'); 'rgb', 'depth', 'mask' stand for themselves; '+' joins several."""
+    keys: list[str] = []
+    for part in spec.split("+"):
+        if part == "rgbd":
+            keys += ["rgb", "depth"]
+        elif part in CHANNELS:
+            keys.append(part)
+        else:
+            raise ValueError(f"unknown image key {part!r} in {spec!r}; use rgb, depth, mask, rgbd, joined by '+'")
+    return tuple(dict.fromkeys(keys))
+
+
+def to_model_images(images: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Dataset images (..., C, H, W) to the model's scale, centred near zero: rgb and mask in [0, 1]
+    minus 0.5; depth (metres from the camera) as cloth height over DEPTH_SCALE minus 0.5."""
+    out = {}
+    for key, value in images.items():
+        if key == "depth":
+            out[key] = (TABLE_DEPTH - value) / DEPTH_SCALE - 0.5
+        else:
+            out[key] = value - 0.5
+    return out
+
+
+@dataclass
+class LossWeights:
+    """Weights of each loss term; 0 switches a term off (the paper's ablations)."""
+
+    observation: float = 1.0
+    reward: float = 1.0
+    kl: float = 1.0
+    kl_balance: float = 0.8
+    free_nats: float = 1.0
+    overshooting_distance: int = 2
+    overshooting_kl: float = 0.1
+    prior_reward: float = 0.1
+
+
+class WorldModel(nn.Module):
+    """Encoder of the input keys, RSSM, decoders of the output keys, and a reward or next-NC head."""
+
+    def __init__(self, inputs: tuple[str, ...], outputs: tuple[str, ...], deter: int = 200, stoch: int = 30,
+                 hidden: int = 200, embedding: int = 1024, cnn_depth: int = 32, min_std: float = 0.1,
+                 action_dim: int = 4, head: str = "reward"):
+        super().__init__()
+        if head not in ("reward", "nc"):
+            raise ValueError(f"head must be 'reward' or 'nc', got {head!r}")
+        self.inputs, self.outputs, self.head_kind = inputs, outputs, head
+        in_channels = sum(CHANNELS[k] for k in inputs)
+        self.encoder = ConvEncoder(in_channels, cnn_depth, embedding)
+        self.transition = Transition(deter, stoch, hidden, action_dim, embedding, min_std)
+        feats = deter + stoch
+        self.decoders = nn.ModuleDict({k: ConvDecoder(feats, CHANNELS[k], cnn_depth, embedding) for k in outputs})
+        # reward head: the reward of the transition into this state; nc head: NC and mis-pick logit
+        self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2)
+
+    def encode(self, images: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Model-scale images (B, T, C, H, W) of the input keys -> embeddings (B, T, E)."""
+        x = torch.cat([images[k] for k in self.inputs], dim=-3)
+        batch, steps = x.shape[:2]
+        return self.encoder(x.flatten(0, 1)).view(batch, steps, -1)
+
+    def decode(self, state: RSSMState) -> dict[str, torch.Tensor]:
+        """States (B, T, ...) -> reconstructed images (B, T, C, H, W) per output key."""
+        feats = state.features()
+        out = {}
+        for key, decoder in self.decoders.items():
+            images = decoder(feats.flatten(0, 1))
+            out[key] = images.view(*feats.shape[:2], *images.shape[1:])
+        return out
+
+    def predict_head(self, state: RSSMState) -> torch.Tensor:
+        """Reward (..., 1) or (NC, mis-pick logit) (..., 2) for states (..., features)."""
+        return self.head(state.features())
+
+    def loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, rewards: torch.Tensor,
+             nc: torch.Tensor, mispick: torch.Tensor, valid: torch.Tensor, w: LossWeights) -> dict[str, torch.Tensor]:
+        """All loss terms for a batch of windows.
+
+        images: model-scale (B, T, C, H, W) per key; actions (B, T, 4); rewards, nc, mispick (B, T);
+        valid (B, T) bool, False on padding. Reward r_t and mis-pick m_t belong to the transition t -> t+1.
+        """
+        post, prior = self.transition.observe(self.encode(images), actions)
+        terms: dict[str, torch.Tensor] = {}
+        zero = actions.new_zeros(())
+        if w.observation:
+            recon = self.decode(post)
+            per_key = {k: ((recon[k] - images[k]) ** 2).sum(dim=(-3, -2, -1))[valid].mean() for k in self.outputs}
+            terms.update({f"obs_{k}": v for k, v in per_key.items()})
+            terms["observation"] = sum(per_key.values())
+        step = valid[:, 1:] & valid[:, :-1]  # transitions t -> t+1 inside the window
+        post_next = _slice(post, 1)
+        prior_next = _slice(prior, 1)
+        terms["reward"] = self._head_loss(post_next, rewards[:, :-1], nc[:, 1:], mispick[:, :-1], step) if w.reward \
+            else zero
+        terms["prior_reward"] = self._head_loss(prior_next, rewards[:, :-1], nc[:, 1:], mispick[:, :-1], step) \
+            if w.prior_reward else zero
+        kl_loss, kl_value = balanced_kl(post_next, prior_next, w.kl_balance, w.free_nats, step)
+        terms["kl"], terms["kl_value"] = kl_loss, kl_value
+        terms["overshooting"] = self._overshooting(post, actions, valid, w) if w.overshooting_kl else zero
+        terms["loss"] = (w.observation * terms.get("observation", zero) + w.reward * terms["reward"]
+                         + w.kl * terms["kl"] + w.prior_reward * terms["prior_reward"]
+                         + w.overshooting_kl * terms["overshooting"])
+        return terms
+
+    def _head_loss(self, state: RSSMState, reward, next_nc, mispick, mask) -> torch.Tensor:
+        out = self.predict_head(state)
+        if self.head_kind == "reward":
+            return ((out[..., 0] - reward) ** 2)[mask].mean()
+        nc_loss = ((out[..., 0] - next_nc) ** 2)[mask].mean()
+        pick_loss = F.binary_cross_entropy_with_logits(out[..., 1], mispick.float(), reduction="none")[mask].mean()
+        return nc_loss + 0.1 * pick_loss
+
+    def _overshooting(self, post: RSSMState, actions, valid, w: LossWeights) -> torch.Tensor:
+        """Latent overshooting: priors rolled d = 2..D steps open-loop from each posterior, matched to the
+        posterior d steps later by the balanced KL (distance 1 is the ordinary KL term)."""
+        steps = actions.shape[1]
+        total, count = actions.new_zeros(()), 0
+        for d in range(2, w.overshooting_distance + 1):
+            if steps <= d:
+                break
+            h = post.h[:, : steps - d].flatten(0, 1)
+            z = post.z[:, : steps - d].flatten(0, 1)
+            acts = torch.stack([actions[:, k: steps - d + k] for k in range(d)], dim=2).flatten(0, 1)
+            rolled = self.transition.imagine(h, z, acts)
+            end = RSSMState(*(getattr(rolled, f)[:, -1] for f in ("h", "z", "mean", "std")))
+            target = _slice(post, d, flat=True)
+            mask = (valid[:, d:] & valid[:, : steps - d]).flatten()
+            loss, _ = balanced_kl(target, end, w.kl_balance, w.free_nats, mask)
+            total, count = total + loss, count + 1
+        return total / max(count, 1)
+
+
+def _slice(state: RSSMState, start: int, flat: bool = False) -> RSSMState:
+    """Time steps start.. of (B, T, ...) states, optionally flattened to (B * T', ...)."""
+    parts = [getattr(state, f)[:, start:] for f in ("h", "z", "mean", "std")]
+    return RSSMState(*(p.flatten(0, 1) for p in parts)) if flat else RSSMState(*parts)
