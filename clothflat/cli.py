@@ -79,6 +79,14 @@ def _dataset_augment(args: argparse.Namespace) -> None:
     print(f"wrote {args.copies} copies of every episode of {args.dir} to {out}")
 
 
+def _train(args: argparse.Namespace, extra: list[str]) -> None:
+    from clothflat.training.flags import parse_train_flags
+    from clothflat.training.train import train
+
+    out = train(parse_train_flags(extra))
+    print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
@@ -131,6 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_dataset_augment)
 
+    train = sub.add_parser("train", help="train planet_clothpick: LeRobot-style --name=value flags",
+                           description="e.g. clothflat train --policy.type=planet_clothpick --dataset.root=DIR "
+                           "--steps=1000 --batch_size=16 --policy.device=cpu [--config_path=policies/cpu-small.json]")
+    train.set_defaults(func=_train, passthrough=True)
+
     demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
     demo.add_argument("--out", default="outputs/demo")
     demo.add_argument("--episodes-per-tier", type=int, default=1)
@@ -142,9 +155,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `clothflat` console script."""
-    args = build_parser().parse_args(argv)
+    args, extra = build_parser().parse_known_args(argv)
     try:
-        args.func(args)
+        if getattr(args, "passthrough", False):
+            args.func(args, extra)
+        elif extra:
+            raise ValueError(f"unrecognised arguments: {' '.join(extra)}")
+        else:
+            args.func(args)
     except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"clothflat: error: {err}", file=sys.stderr)
         return 2

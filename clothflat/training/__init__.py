@@ -1,0 +1,1 @@
+"""Training of the world-model policy on clothflat datasets (LeRobot checkpoint layout and flags)."""

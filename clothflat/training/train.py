@@ -1,0 +1,162 @@
+"""The training loop: decoded-cache batches, a background loader, LeRobot-layout checkpoints that resume
+exactly (the batch and augmentation randomness of update k derive from (seed, k))."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from clothflat.data.cache import SequenceCache, build_cache
+from clothflat.data.lerobot_io import IMAGE_FEATURE
+from clothflat.training.flags import TrainConfig
+
+CHECKPOINTS = "checkpoints"
+
+
+def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],
+                episodes: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+    """A (batch, length) window batch in the layout LeRobot's loader gives with delta indices."""
+    b = cache.sample(batch, length, rng, episodes)
+    out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
+           "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
+    for key in keys:
+        x = torch.from_numpy(np.ascontiguousarray(b[key]))
+        if key == "rgb":
+            x = x.permute(0, 1, 4, 2, 3).float() / 255.0
+        elif key == "depth":
+            x = x.permute(0, 1, 4, 2, 3) * 1000.0  # metres -> millimetres, as LeRobot loads depth
+        else:
+            x = x.unsqueeze(2).float()
+        out[IMAGE_FEATURE[key]] = x
+    return out
+
+
+def train_split(root: Path) -> np.ndarray | None:
+    """Episode indices of the dataset's train split (info.json `splits`), or None for all."""
+    info = json.loads((root / "meta" / "info.json").read_text())
+    span = info.get("splits", {}).get("train")
+    if not span:
+        return None
+    lo, hi = (int(x) for x in span.split(":"))
+    return np.arange(lo, hi)
+
+
+def make_policy(policy_fields: dict, device: str):
+    from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+
+    config = PlaNetClothPickConfig(**{**policy_fields, "device": device})
+    return PlaNetClothPickPolicy(config).to(device)
+
+
+def _step_seed(seed: int, step: int) -> int:
+    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+
+
+def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -> Path:
+    """checkpoints/<step>/pretrained_model (config.json, model.safetensors) and training_state
+    (optimizer, step); `checkpoints/last` points at the newest."""
+    from lerobot.optim.optimizers import save_optimizer_state
+
+    ckpt = out / CHECKPOINTS / f"{step:06d}"
+    tmp = ckpt.with_name(ckpt.name + ".tmp")
+    policy.save_pretrained(tmp / "pretrained_model")
+    (tmp / "pretrained_model" / "train_config.json").write_text(json.dumps(cfg.__dict__, indent=2, default=str))
+    (tmp / "training_state").mkdir(parents=True, exist_ok=True)
+    save_optimizer_state(optimizer, tmp / "training_state")
+    (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
+    if ckpt.exists():
+        import shutil
+
+        shutil.rmtree(ckpt)
+    tmp.rename(ckpt)
+    last = out / CHECKPOINTS / "last"
+    if last.is_symlink() or last.exists():
+        last.unlink()
+    last.symlink_to(ckpt.name)
+    return ckpt
+
+
+def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
+    """Train and return the output folder; `evaluate(policy, step) -> dict` runs every `eval_freq`."""
+    from lerobot.optim.optimizers import load_optimizer_state
+
+    from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+
+    root = Path(cfg.dataset_root)
+    out = Path(cfg.output_dir)
+    device = device or cfg.policy.get("device") or "cpu"
+    last = out / CHECKPOINTS / "last"
+    start = 0
+    if cfg.resume:
+        if not last.exists():
+            raise FileNotFoundError(f"--resume: no checkpoint at {last}")
+        policy = PlaNetClothPickPolicy.from_pretrained(last / "pretrained_model").to(device)
+        start = json.loads((last / "training_state" / "training_step.json").read_text())["step"]
+    else:
+        if last.exists():
+            raise ValueError(f"{out} already holds checkpoints; pass --resume=true or another --output_dir")
+        torch.manual_seed(cfg.seed)
+        policy = make_policy(cfg.policy, device)
+    c = policy.config
+    preset = c.get_optimizer_preset()
+    optimizer = preset.build(policy.get_optim_params())
+    if cfg.resume:
+        optimizer = load_optimizer_state(optimizer, last / "training_state")
+    cache = build_cache(root, progress=progress)
+    episodes = train_split(root)
+    keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
+    amp = torch.autocast(torch.device(device).type, dtype=torch.bfloat16) if c.use_amp else contextlib.nullcontext()
+    out.mkdir(parents=True, exist_ok=True)
+    log = (out / "train_log.jsonl").open("a")
+
+    def load(step: int):
+        return cache_batch(cache, cfg.batch_size, c.sequence_length, np.random.default_rng([cfg.seed, step]), keys,
+                           episodes)
+
+    policy.train()
+    data_s = model_s = 0.0
+    bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="training", unit="upd",
+               disable=not progress)
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(load, start) if start < cfg.steps else None
+        for step in bar:
+            t0 = time.perf_counter()
+            batch = pending.result()
+            if step + 1 < cfg.steps:
+                pending = pool.submit(load, step + 1)
+            t1 = time.perf_counter()
+            torch.manual_seed(_step_seed(cfg.seed, step))
+            batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+            with amp:
+                loss, terms = policy.forward(batch)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm)
+            optimizer.step()
+            t2 = time.perf_counter()
+            data_s += t1 - t0
+            model_s += t2 - t1
+            done = step + 1
+            if done % cfg.log_freq == 0 or done == cfg.steps:
+                record = {"step": done, "loss": float(loss.detach()), **terms, "grad_norm": float(grad_norm),
+                          "data_wait_s": data_s, "model_s": model_s}
+                log.write(json.dumps(record) + "\n")
+                log.flush()
+                bar.set_postfix(loss=f"{float(loss.detach()):.1f}", reward=f"{terms['reward']:.4f}",
+                                wait=f"{data_s / max(data_s + model_s, 1e-9):.0%}")
+                data_s = model_s = 0.0
+            if done % cfg.save_freq == 0 or done == cfg.steps:
+                save_checkpoint(out, done, policy, optimizer, cfg)
+            if evaluate is not None and cfg.eval_freq and done % cfg.eval_freq == 0:
+                policy.eval()
+                log.write(json.dumps({"step": done, "eval": evaluate(policy, done)}) + "\n")
+                policy.train()
+    log.close()
+    return out
