@@ -5,7 +5,7 @@ import pytest
 
 from clothflat.data.recipe import RecipeError, parse_recipe
 
-from .conftest import SMALL_RECIPE
+from ..conftest import SMALL_RECIPE
 
 REGISTRY = ["corner", "fold-a", "fold-b", "mix", "noisy-fold-a", "noisy-fold-b", "noisy-oracle", "oracle",
             "random", "small-drag"]

@@ -1,0 +1,181 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from clothflat.data.cache import build_cache
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.planning import CEMConfig, cem_plan, on_mask
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick.rssm import RSSMState, balanced_kl
+from clothflat.training.flags import parse_train_flags
+from clothflat.training.train import cache_batch, train
+
+TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
+            iterations=6, overshooting_warmup=1)
+
+
+def _policy(**overrides):
+    torch.manual_seed(0)
+    return PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", **{**TINY, **overrides}))
+
+
+def test_kl_balancing_stops_gradients_on_the_right_side():
+    def grads(alpha):
+        post_mean = torch.zeros(4, 3, requires_grad=True)
+        prior_mean = torch.ones(4, 3, requires_grad=True)
+        std = torch.ones(4, 3)
+        loss, _ = balanced_kl(RSSMState(None, None, post_mean, std), RSSMState(None, None, prior_mean, std),
+                              alpha, free_nats=0.0)
+        loss.backward()
+        return post_mean.grad.abs().sum(), prior_mean.grad.abs().sum()
+
+    post_g, prior_g = grads(1.0)  # only KL(sg(post) || prior): trains the prior alone
+    assert post_g == 0 and prior_g > 0
+    post_g, prior_g = grads(0.0)  # only KL(post || sg(prior)): regularises the posterior alone
+    assert post_g > 0 and prior_g == 0
+    post_g, prior_g = grads(0.8)
+    assert prior_g == pytest.approx(4 * post_g)  # 0.8 vs 0.2 of the same gradient magnitude
+
+
+def test_free_nats_floor_the_batch_mean():
+    mean = torch.zeros(2, 3, requires_grad=True)
+    state = RSSMState(None, None, mean, torch.ones(2, 3))
+    loss, kl = balanced_kl(state, RSSMState(None, None, torch.full((2, 3), 0.1), torch.ones(2, 3)), 0.8, 1.0)
+    assert float(kl) < 1.0 and float(loss.detach()) == pytest.approx(1.0)
+
+
+def test_cem_finds_the_optimum_of_an_analytic_score():
+    target = torch.tensor([0.3, -0.5, 0.7, 0.1])
+
+    def score(a):
+        return -((a[:, 0] - target) ** 2).sum(-1)
+
+    plan = cem_plan(score, CEMConfig(population=400, iterations=15, mask_pick=False),
+                    generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(plan[0], target, atol=0.02)
+    mask = torch.zeros(64, 64, dtype=torch.bool)
+    mask[40:50, 5:15] = True  # the unconstrained optimum's pick (0.3, -0.5) lies off this mask
+    plan = cem_plan(score, CEMConfig(population=400, iterations=15), mask, torch.Generator().manual_seed(0))
+    assert bool(on_mask(plan[:, :2], mask)[0])
+    assert torch.allclose(plan[0, 2:], target[2:], atol=0.05)
+
+
+def test_fast_horizon_one_scorer_matches_the_plain_rollout(env):
+    policy = _policy(head="nc").eval()
+    obs, _ = env.reset(seed=1)
+    batch = observation_to_lerobot(obs)
+    from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
+    from clothflat.policies.planet_clothpick.world_model import to_model_images
+
+    embed = policy.model.encode(to_model_images(batch_images(batch, ("rgb",))))[:, 0]
+    h, _ = policy.model.transition.initial(1, "cpu")
+    state = policy.model.transition.posterior(h, embed, sample=False)
+    actions = torch.rand(50, 1, 4) * 2 - 1
+    fast = policy.scorer(state)(actions)
+    assert fast.shape == (50,)
+    rolled = policy.model.transition.imagine(state.h.expand(50, -1), state.z.expand(50, -1), actions, sample=False)
+    out = policy.model.head(rolled.features())[:, 0]
+    reward_of = policy._reward_function(state)
+    assert torch.allclose(fast, reward_of(out, actions[:, 0]), atol=1e-5)
+    policy.config.horizon = 2  # the general path adds the second step's reward to the same first step
+    two = policy.scorer(state)(torch.cat([actions, actions], 1))
+    assert two.shape == (50,) and not torch.allclose(two, fast)
+
+
+@pytest.mark.parametrize("mask_source", ["env", "none"])
+def test_clothmaskpick_picks_lie_on_the_mask(env, mask_source):
+    policy = _policy(mask_source=mask_source).eval()
+    on = []
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        policy.reset()
+        action = policy.select_action(observation_to_lerobot(obs))
+        assert action.shape == (1, 4) and action.abs().max() <= 1
+        on.append(bool(on_mask(action[:, :2], torch.from_numpy(obs["mask"]))[0]))
+        if mask_source == "env":
+            samples, _ = policy.last_plan_trace[-1]
+            assert on_mask(samples[:, 0, :2], torch.from_numpy(obs["mask"])).all()
+    if mask_source == "env":
+        assert all(on)
+
+
+def test_save_and_load_give_identical_actions(env, tmp_path):
+    policy = _policy(belief="filter").eval()
+    policy.save_pretrained(tmp_path / "m")
+    loaded = PlaNetClothPickPolicy.from_pretrained(tmp_path / "m").eval()
+    assert (tmp_path / "m" / "model.safetensors").exists() and (tmp_path / "m" / "config.json").exists()
+    obs, _ = env.reset(seed=2)
+    batch = observation_to_lerobot(obs)
+    for p in (policy, loaded):
+        p.reset()
+    for _ in range(2):
+        assert torch.equal(policy.select_action(batch), loaded.select_action(batch))
+
+
+def test_loss_falls_on_a_tiny_dataset(dataset, tmp_path):
+    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=40",
+                             "--batch_size=8", "--log_freq=10", "--save_freq=40", "--policy.device=cpu",
+                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
+    train(cfg, progress=False)
+    log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
+    assert log[-1]["observation"] < 0.7 * log[0]["observation"]
+    assert all(np.isfinite(r["loss"]) for r in log)
+    for term in ("obs_rgb", "reward", "prior_reward", "kl", "kl_value", "overshooting", "data_wait_s"):
+        assert term in log[-1]
+
+
+def test_resumed_training_matches_an_uninterrupted_run(dataset, tmp_path):
+    common = [f"--dataset.root={dataset}", "--batch_size=4", "--log_freq=1", "--save_freq=2", "--policy.device=cpu",
+              *(f"--policy.{k}={v}" for k, v in TINY.items())]
+    train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'a'}"]), progress=False)
+    train(parse_train_flags([*common, "--steps=2", f"--output_dir={tmp_path / 'b'}"]), progress=False)
+    train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'b'}", "--resume=true"]), progress=False)
+    a = PlaNetClothPickPolicy.from_pretrained(tmp_path / "a" / "checkpoints" / "last" / "pretrained_model")
+    b = PlaNetClothPickPolicy.from_pretrained(tmp_path / "b" / "checkpoints" / "last" / "pretrained_model")
+    for (name, pa), (_, pb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(pa, pb), name
+    with pytest.raises(ValueError, match="resume"):
+        train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'a'}"]), progress=False)
+
+
+def test_bad_flags_and_configs_name_the_value():
+    with pytest.raises(ValueError, match="--policy.bogus=1"):
+        parse_train_flags(["--dataset.root=x", "--policy.bogus=1"])
+    with pytest.raises(ValueError, match="--steps=many"):
+        parse_train_flags(["--dataset.root=x", "--steps=many"])
+    with pytest.raises(ValueError, match="mask_source"):
+        PlaNetClothPickConfig(device="cpu", mask_source="sky")
+    with pytest.raises(ValueError, match="ir"):
+        PlaNetClothPickConfig(device="cpu", outputs="ir")
+
+
+def test_stock_lerobot_train_trains_the_plugin(dataset, tmp_path):
+    cmd = [os.path.join(os.path.dirname(sys.executable), "lerobot-train"), "--policy.type=planet_clothpick",
+           "--policy.discover_packages_path=clothflat.policies", "--dataset.repo_id=clothflat/unit",
+           f"--dataset.root={dataset}", "--steps=2", "--batch_size=2", "--policy.device=cpu",
+           "--policy.push_to_hub=false", "--wandb.enable=false", f"--output_dir={tmp_path / 'stock'}",
+           "--save_freq=2", "--num_workers=0", "--dataset.video_backend=pyav",
+           *(f"--policy.{k}={v}" for k, v in TINY.items())]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert run.returncode == 0, run.stderr[-3000:]
+    saved = tmp_path / "stock" / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads((saved / "config.json").read_text())["type"] == "planet_clothpick"
+    PlaNetClothPickPolicy.from_pretrained(saved)
+
+
+def test_cpu_and_cuda_share_one_code_path(dataset):
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA device on this machine")
+    cache = build_cache(dataset, progress=False)
+    batch = cache_batch(cache, 2, 4, np.random.default_rng(0), ("rgb",))
+    losses = []
+    for device in ("cpu", "cuda"):
+        policy = _policy().to(device).eval()
+        loss, _ = policy.forward({k: v.to(device) for k, v in batch.items()})
+        losses.append(float(loss))
+    assert losses[0] == pytest.approx(losses[1], rel=1e-3)
