@@ -87,6 +87,45 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
 
 
+def _planner_overrides(values: list[str]) -> dict:
+    import json as _json
+
+    out = {}
+    for item in values or []:
+        key, _, raw = item.partition("=")
+        try:
+            out[key] = _json.loads(raw)
+        except ValueError:
+            out[key] = raw
+    return out
+
+
+def _eval(args: argparse.Namespace) -> None:
+    from clothflat.eval.evaluate import evaluate, write_result
+    from clothflat.eval.report import markdown_table
+
+    result = evaluate(args.policy, args.states, args.episodes, args.steps, args.seed, args.workers, args.backend,
+                      args.ray_address, args.device, args.label, _planner_overrides(args.planner))
+    paths = write_result(result, args.out)
+    print(markdown_table([result], "all"))
+    print(f"wrote {paths['json']}, {paths['markdown']} and {paths['plot']}")
+
+
+def _report(args: argparse.Namespace) -> None:
+    from clothflat.eval.report import load_results, markdown_table, plot_results
+
+    results = load_results(args.results)
+    groups = list(results[0]["summary"])
+    text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
+    print(text)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.md").write_text(text + "\n")
+        plot_results(results, out / "report.png")
+        print(f"wrote {out / 'report.md'} and {out / 'report.png'}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
@@ -143,6 +182,27 @@ def build_parser() -> argparse.ArgumentParser:
                            description="e.g. clothflat train --policy.type=planet_clothpick --dataset.root=DIR "
                            "--steps=1000 --batch_size=16 --policy.device=cpu [--config_path=policies/cpu-small.json]")
     train.set_defaults(func=_train, passthrough=True)
+
+    ev = sub.add_parser("eval", help="evaluate a policy on the eval bank by tier")
+    ev.add_argument("--policy", required=True, help="scripted policy name, no-op, or a checkpoint folder")
+    ev.add_argument("--states", default="eval")
+    ev.add_argument("--episodes", type=int, help="the first N bank states spread over the tiers (default all)")
+    ev.add_argument("--steps", type=int, default=20)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", default="outputs/eval")
+    ev.add_argument("--workers", type=int, default=1)
+    ev.add_argument("--backend", choices=["local", "ray"], default="local")
+    ev.add_argument("--ray-address")
+    ev.add_argument("--device", default="cpu")
+    ev.add_argument("--label")
+    ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
+                    help="planner overrides for checkpoints, e.g. population=2000 iterations=30 mask_source=none")
+    ev.set_defaults(func=_eval)
+    rep = sub.add_parser("report", help="lay several eval results side by side")
+    rep.add_argument("results", nargs="+")
+    rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
+    rep.add_argument("--out")
+    rep.set_defaults(func=_report)
 
     demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
     demo.add_argument("--out", default="outputs/demo")

@@ -1,0 +1,64 @@
+"""`clothflat eval`: run a policy on the eval bank by tier and write JSON, Markdown and plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from clothflat.env import load_states
+from clothflat.eval.report import markdown_table, plot_results, summarise
+from clothflat.eval.runner import make_actor, run_episodes, select_states
+
+
+def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
+             workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
+             label: str | None = None, overrides: dict | None = None) -> dict:
+    """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) and return the result dict."""
+    import clothflat
+
+    overrides = overrides or {}
+    bank = load_states(states)
+    indices = select_states(bank, episodes)
+    chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
+    args = [(policy, chunk, states, steps, seed, device, overrides) for chunk in chunks]
+    if backend == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(run_episodes)
+        parts = ray.get([remote.remote(*a) for a in args])
+    elif backend == "local" and workers > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(len(args)) as pool:
+            parts = pool.starmap(run_episodes, args)
+    elif backend == "local":
+        parts = [run_episodes(*args[0])]
+    else:
+        raise ValueError(f"unknown backend {backend!r}; choose local or ray")
+    episodes_out = sorted((e for part in parts for e in part), key=lambda e: indices.index(e["bank_index"]))
+    actor = make_actor(policy, seed, device, **overrides)
+    return {
+        "label": label or Path(policy).name,
+        "policy": policy,
+        "config": {"states": states, "episodes": len(indices), "steps": steps, "seed": seed, "overrides": overrides,
+                   "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__},
+        "transition_parameters": getattr(actor, "parameters", None),
+        "summary": summarise(episodes_out),
+        "episodes": episodes_out,
+    }
+
+
+def write_result(result: dict, out: str | Path) -> dict[str, Path]:
+    """result.json, table.md (per tier and all) and nc_ni.png under `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "result.json", "markdown": out / "table.md", "plot": out / "nc_ni.png"}
+    paths["json"].write_text(json.dumps(result, indent=1))
+    groups = list(result["summary"])
+    paths["markdown"].write_text("\n\n".join(f"### {g}\n\n{markdown_table([result], g)}" for g in groups) + "\n")
+    plot_results([result], paths["plot"])
+    return paths

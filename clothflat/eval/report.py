@@ -1,0 +1,95 @@
+"""Summaries by tier (the paper's Table 2 layout), Markdown tables, plots, and side-by-side reports."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+REPORT_STEPS = (5, 10, 20)
+# The paper's Table 2 (all tiers), NC / NI at steps 5, 10, 20 (reference section 6).
+PAPER_ROWS = {
+    "RGB2RGB (paper)": ((0.78, 0.54), (0.92, 0.87), (0.99, 1.00)),
+    "RGB2Mask (paper)": ((0.79, 0.54), (0.94, 0.81), (1.00, 0.97)),
+    "D2RGB (paper)": ((0.74, 0.36), (0.90, 0.80), (1.00, 1.01)),
+    "D2D (paper)": ((0.73, 0.42), (0.83, 0.59), (0.92, 0.78)),
+    "Oracle expert (paper)": ((0.68, 0.21), (0.82, 0.49), (0.92, 0.77)),
+    "Wrinkle (paper)": ((0.65, 0.19), (0.70, 0.31), (0.78, 0.47)),
+}
+
+
+def summarise(episodes: list[dict]) -> dict:
+    """Per tier and for all: NC and NI mean/std at the report steps, success, mis-picks, timing."""
+    groups = {f"tier {t}": [e for e in episodes if e["tier"] == t] for t in sorted({e["tier"] for e in episodes})}
+    groups["all"] = episodes
+    out = {}
+    for name, eps in groups.items():
+        nc = np.array([e["nc"] for e in eps])
+        ni = np.array([e["ni"] for e in eps])
+        steps = nc.shape[1] - 1
+        row = {"episodes": len(eps), "initial_nc": float(nc[:, 0].mean())}
+        for s in (s for s in REPORT_STEPS if s <= steps):
+            row[f"nc@{s}"] = [float(nc[:, s].mean()), float(nc[:, s].std())]
+            row[f"ni@{s}"] = [float(ni[:, s].mean()), float(ni[:, s].std())]
+        row["success"] = float(np.mean([e["success"][-1] for e in eps]))
+        picks = [m for e in eps for m in e["mispick"]]
+        row["mispick_rate"] = float(np.mean(picks)) if picks else 0.0
+        seconds = [s for e in eps for s in e["seconds"]]
+        row["s_per_action_mean"] = float(np.mean(seconds)) if seconds else 0.0
+        row["s_per_action_p95"] = float(np.percentile(seconds, 95)) if seconds else 0.0
+        out[name] = row
+    return out
+
+
+def markdown_table(results: list[dict], group: str = "all", paper: bool = False) -> str:
+    """One row per result for one group ('all' or 'tier N'), the paper's rows appended if asked."""
+    steps = [s for s in REPORT_STEPS if f"nc@{s}" in results[0]["summary"][group]]
+    head = "| policy | eps | NC0 | " + " | ".join(f"NC / NI @{s}" for s in steps) + \
+        " | success | mis-pick | s/action (p95) | params |"
+    lines = [head, "|" + "---|" * (6 + len(steps))]
+    for r in results:
+        g = r["summary"][group]
+        cells = " | ".join(f"{g[f'nc@{s}'][0]:.2f}±{g[f'nc@{s}'][1]:.2f} / {g[f'ni@{s}'][0]:.2f}" for s in steps)
+        lines.append(f"| {r['label']} | {g['episodes']} | {g['initial_nc']:.2f} | {cells} | {g['success']:.2f} | "
+                     f"{g['mispick_rate']:.2f} | {g['s_per_action_mean']:.3f} ({g['s_per_action_p95']:.3f}) | "
+                     f"{r.get('transition_parameters') or '-'} |")
+    if paper and group == "all":
+        for name, cells in PAPER_ROWS.items():
+            vals = " | ".join(f"{nc:.2f} / {ni:.2f}" for (nc, ni), s in zip(cells, REPORT_STEPS) if s in steps)
+            lines.append(f"| {name} (reported) | 57 | - | {vals} | - | - | - | - |")
+    return "\n".join(lines)
+
+
+def plot_results(results: list[dict], path: Path) -> Path:
+    """NC and NI against step, one panel per tier and one for all, one line per result."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = sorted({e["tier"] for r in results for e in r["episodes"]})
+    fig, axes = plt.subplots(2, len(groups) + 1, figsize=(3.2 * (len(groups) + 1), 5.5), squeeze=False)
+    for col, tier in enumerate([*groups, None]):
+        for r in results:
+            eps = [e for e in r["episodes"] if tier is None or e["tier"] == tier]
+            if not eps:
+                continue
+            for row, key in enumerate(("nc", "ni")):
+                axes[row, col].plot(np.mean([e[key] for e in eps], axis=0), label=r["label"])
+        axes[0, col].set_title("all tiers" if tier is None else f"tier {tier}")
+        axes[1, col].set_xlabel("step")
+        for row in range(2):
+            axes[row, col].set_ylim(0, 1.02)
+    axes[0, 0].set_ylabel("NC")
+    axes[1, 0].set_ylabel("NI")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def load_results(paths: list[str | Path]) -> list[dict]:
+    """Read result JSON files written by `clothflat eval`."""
+    return [json.loads(Path(p).read_text()) for p in paths]

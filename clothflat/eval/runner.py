@@ -1,0 +1,95 @@
+"""Roll a policy out from bank states and record NC, NI, success, mis-picks and inference time."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.env import ClothFlattenEnv, load_states
+
+NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
+
+
+class CheckpointActor:
+    """A trained planet_clothpick checkpoint acting through `select_action`, with planner overrides."""
+
+    def __init__(self, path: str | Path, device: str = "cpu", **overrides):
+        from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+
+        self.policy = PlaNetClothPickPolicy.from_pretrained(Path(path))
+        for key, value in overrides.items():
+            if not hasattr(self.policy.config, key):
+                raise ValueError(f"unknown planner option {key!r}")
+            setattr(self.policy.config, key, value)
+        self.policy.config.device = device
+        self.policy = self.policy.to(device).eval()
+        self.parameters = sum(p.numel() for p in self.policy.model.transition.parameters())
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def __call__(self, obs: dict, info: dict) -> np.ndarray:
+        return self.policy.select_action(observation_to_lerobot(obs))[0].cpu().numpy()
+
+
+def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
+    """A scripted policy by name, `no-op`, or a checkpoint folder (pretrained_model or its parent)."""
+    path = Path(spec)
+    if path.exists():
+        model_dir = path / "pretrained_model" if (path / "pretrained_model").exists() else path
+        return CheckpointActor(model_dir, device, **overrides)
+    if spec == NO_OP:
+        return None
+    from clothflat.experts import make_policy
+
+    return make_policy(spec, seed=seed)
+
+
+def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
+    """One episode: NC and NI per step (index 0 = start), successes, mis-picks, seconds per action."""
+    obs, info = env.reset(options={"state": state})
+    if actor is not None and hasattr(actor, "reset"):
+        actor.reset()
+    nc, ni, success, mispick, seconds, actions = [info["nc"]], [info["ni"]], [info["success"]], [], [], []
+    for _ in range(steps):
+        if actor is None:
+            nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])
+            continue
+        t0 = time.perf_counter()
+        action = np.asarray(actor(obs, info), dtype=np.float64)
+        seconds.append(time.perf_counter() - t0)
+        obs, _, _, _, info = env.step(action)
+        nc.append(info["nc"]), ni.append(info["ni"]), success.append(info["success"])
+        mispick.append(info["mispick"]), actions.append(action.tolist())
+    return {"nc": nc, "ni": ni, "success": success, "mispick": mispick, "seconds": seconds, "actions": actions}
+
+
+def select_states(bank, episodes: int | None) -> list[int]:
+    """The first `episodes` bank states spread over the tiers (round robin, lowest index first)."""
+    order = []
+    queues = {t: list(np.flatnonzero(bank.tier == t)) for t in sorted(set(bank.tier.tolist()))}
+    while any(queues.values()):
+        for t in queues:
+            if queues[t]:
+                order.append(int(queues[t].pop(0)))
+    return order[: episodes or len(order)]
+
+
+def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: int, device: str,
+                 overrides: dict) -> list[dict]:
+    """Worker: one env and one actor for a list of bank indices."""
+    bank = load_states(states)
+    env = ClothFlattenEnv()
+    try:
+        shared = make_actor(spec, seed, device, **overrides) if Path(spec).exists() else None
+        results = []
+        for i in indices:
+            actor = shared if shared is not None else make_actor(spec, seed + i, device, **overrides)
+            results.append({"bank_index": i, "instance": int(bank.instance[i]), "tier": int(bank.tier[i]),
+                            **rollout(env, actor, bank[i], steps)})
+        return results
+    finally:
+        env.close()

@@ -1,0 +1,91 @@
+"""Benchmark ClothMaskPick-MPC planning per action: ours (horizon-1 fast path: action-independent work
+done once, only on-mask samples scored) against a straightforward batched implementation (every sample
+rolled through the full transition and reward head, off-mask samples then discarded), fp32 and bf16
+autocast, at the paper's model size and budget (5000 samples x 100 iterations).
+
+    python scripts/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import time
+
+import torch
+
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.env import ClothFlattenEnv
+from clothflat.planning import CEMConfig, cem_plan, on_mask
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+
+
+def straightforward_plan(policy, batch, config: CEMConfig, generator):
+    """The baseline: re-encode, roll every sample through `imagine`, mask by -inf, refit on elites."""
+    model = policy.model
+    from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
+    from clothflat.policies.planet_clothpick.world_model import to_model_images
+
+    embed = model.encode(to_model_images(batch_images(batch, ("rgb",))))[:, 0]
+    h, _ = model.transition.initial(1, embed.device)
+    state = model.transition.posterior(h, embed, sample=False)
+    mask = batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
+    mean, std = torch.zeros(1, 4), torch.ones(1, 4)
+    for _ in range(config.iterations):
+        samples = (mean + std * torch.randn(config.population, 1, 4, generator=generator)).clamp(-1, 1)
+        n = len(samples)
+        rolled = model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), samples, sample=False)
+        values = model.head(rolled.features())[:, 0, 0].float()
+        values = torch.where(on_mask(samples[:, 0, :2], mask), values, torch.full_like(values, -float("inf")))
+        elites = samples[torch.topk(values, config.elites).indices]
+        mean, std = elites.mean(0), elites.std(0, unbiased=False)
+    return mean
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--population", type=int, default=5000)
+    parser.add_argument("--iterations", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    env = ClothFlattenEnv()
+    obs, _ = env.reset(seed=3)
+    env.close()
+    batch = observation_to_lerobot(obs)
+    torch.manual_seed(0)
+    cem = CEMConfig(args.population, args.iterations)
+    rows = []
+    for dtype in ("fp32", "bf16"):
+        policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device=args.device, population=args.population,
+                                                             iterations=args.iterations, planner_dtype=dtype))
+        policy = policy.to(args.device).eval()
+        autocast = torch.autocast(torch.device(args.device).type, dtype=torch.bfloat16) if dtype == "bf16" \
+            else contextlib.nullcontext()
+        for name in ("straightforward", "ours"):
+            times = []
+            for _ in range(args.repeats):
+                policy.reset()
+                t0 = time.perf_counter()
+                with torch.no_grad():
+                    if name == "ours":
+                        policy.select_action(batch)
+                    else:
+                        with autocast:
+                            straightforward_plan(policy, batch, cem, torch.Generator().manual_seed(0))
+                if args.device.startswith("cuda"):
+                    torch.cuda.synchronize()
+                times.append(time.perf_counter() - t0)
+            rows.append((name, dtype, min(times)))
+    base = {d: t for n, d, t in rows if n == "straightforward"}
+    on = float(on_mask(torch.zeros(1, 2), torch.from_numpy(obs["mask"]))[0])
+    print(f"CEM {args.population} x {args.iterations}, horizon 1, device {args.device}, "
+          f"mask covers {obs['mask'].mean():.0%} of the image (centre on mask: {bool(on)})")
+    print("| planner | dtype | s / action | speed-up vs straightforward fp32 |")
+    print("|---|---|---|---|")
+    for name, dtype, t in rows:
+        print(f"| {name} | {dtype} | {t:.3f} | {base['fp32'] / t:.1f}x |")
+
+
+if __name__ == "__main__":
+    main()
