@@ -126,6 +126,20 @@ def _report(args: argparse.Namespace) -> None:
         print(f"wrote {out / 'report.md'} and {out / 'report.png'}")
 
 
+def _view(args: argparse.Namespace) -> None:
+    from clothflat.viewer import views
+
+    if args.kind == "dataset":
+        views.view_dataset(args.source, args.episode, args.save)
+    elif args.kind == "rollout":
+        views.view_rollout(args.source, args.episode, args.save)
+    else:
+        if not args.dataset:
+            raise ValueError("view model needs --dataset DIR")
+        views.view_model(args.source, args.dataset, args.episode, args.save)
+    print(f"wrote {args.save}" if args.save else "sent to the rerun viewer")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
@@ -203,6 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
     rep.add_argument("--out")
     rep.set_defaults(func=_report)
+
+    view = sub.add_parser("view", help="rerun views: a dataset episode, an eval rollout, a model's predictions")
+    view.add_argument("kind", choices=["dataset", "rollout", "model"])
+    view.add_argument("source", help="dataset folder, eval result.json, or checkpoint folder")
+    view.add_argument("--episode", type=int, default=0)
+    view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
+    view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
+    view.set_defaults(func=_view)
 
     demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
     demo.add_argument("--out", default="outputs/demo")

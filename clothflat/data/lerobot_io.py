@@ -78,7 +78,7 @@ def observation_to_lerobot(obs: dict, keys: tuple[str, ...] = ("rgb", "depth", "
 
     out = {}
     for key in keys:
-        value = np.asarray(obs[key])
+        value = np.array(obs[key])
         if key == "rgb":
             tensor = torch.from_numpy(value).permute(2, 0, 1).float() / 255.0
         elif key == "depth":

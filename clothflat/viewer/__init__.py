@@ -1,0 +1,1 @@
+"""rerun views of dataset episodes, evaluation rollouts and world-model reconstructions."""

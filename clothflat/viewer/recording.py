@@ -1,0 +1,96 @@
+"""Logging clothflat episodes to a rerun recording, with a blueprint that opens sensibly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+IMAGE_KEYS = ("rgb", "depth", "mask")
+
+
+def blueprint(model_keys: tuple[str, ...] = ()) -> rrb.Blueprint:
+    """Images side by side over the NC / NI / reward plots, episode info at the side; model rows below."""
+    images = rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/images/{k}", name=k) for k in IMAGE_KEYS))
+    rows: list = [images, rrb.TimeSeriesView(origin="/plots", name="NC, NI, reward")]
+    for key in model_keys:
+        rows.append(rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/model/{key}/{part}", name=f"{key}: {part}")
+                                     for part in ("truth", "posterior", "prior"))))
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*rows), rrb.TextDocumentView(origin="/info", name="episode"),
+                                        column_shares=[4, 1]), collapse_panels=True)
+
+
+def open_recording(name: str, save: str | Path | None, model_keys: tuple[str, ...] = ()) -> rr.RecordingStream:
+    """A recording that writes `save` (headless) or, without it, spawns the viewer."""
+    rec = rr.RecordingStream("clothflat", recording_id=name)
+    if save:
+        rec.save(str(save), default_blueprint=blueprint(model_keys))
+    else:
+        rec.spawn(default_blueprint=blueprint(model_keys))
+    return rec
+
+
+def to_pixels(points: np.ndarray, size: int) -> np.ndarray:
+    """Pixel-space points (..., 2) in [-1, 1] to image coordinates (col, row)."""
+    return (np.asarray(points, dtype=np.float64) + 1) * size / 2
+
+
+def log_episode(rec: rr.RecordingStream, episode: dict, info_text: str) -> None:
+    """Log one episode: per step the images, the pick -> place arrow (mis-picks in red) and NC, NI, reward.
+
+    `episode` has `rgb` (T+1, H, W, 3), optional `depth` (T+1, H, W, 1) and `mask` (T+1, H, W), `action`
+    (T, 4), `nc` and `ni` (T+1,), `reward` and `mispick` (T,).
+    """
+    rec.log("info", rr.TextDocument(info_text, media_type=rr.MediaType.MARKDOWN), static=True)
+    size = episode["rgb"].shape[1]
+    steps = len(episode["nc"])
+    for t in range(steps):
+        rec.set_time("step", sequence=t)
+        rec.log("images/rgb", rr.Image(episode["rgb"][t]))
+        if "depth" in episode:
+            rec.log("images/depth", rr.DepthImage(episode["depth"][t][..., 0], meter=1.0))
+        if "mask" in episode:
+            rec.log("images/mask", rr.SegmentationImage(np.asarray(episode["mask"][t], dtype=np.uint8)))
+        rec.log("plots/nc", rr.Scalars(float(episode["nc"][t])))
+        rec.log("plots/ni", rr.Scalars(float(episode["ni"][t])))
+        if t < len(episode["action"]):
+            pick, place = to_pixels(episode["action"][t][:2], size), to_pixels(episode["action"][t][2:], size)
+            missed = bool(episode["mispick"][t])
+            colour = [230, 40, 40] if missed else [40, 220, 90]
+            for key in IMAGE_KEYS:
+                rec.log(f"images/{key}/action", rr.Arrows2D(origins=[pick], vectors=[place - pick], colors=[colour],
+                                                            labels=["mis-pick" if missed else f"step {t}"]))
+            rec.log("plots/reward", rr.Scalars(float(episode["reward"][t])))
+        else:
+            for key in IMAGE_KEYS:
+                rec.log(f"images/{key}/action", rr.Clear(recursive=False))
+
+
+def log_model_views(rec: rr.RecordingStream, truth: dict, posterior: dict, prior: dict) -> None:
+    """Per step and decoded key: the ground truth, the posterior reconstruction and the open-loop prior."""
+    for key in truth:
+        for t in range(len(truth[key])):
+            rec.set_time("step", sequence=t)
+            for part, images in (("truth", truth), ("posterior", posterior), ("prior", prior)):
+                if t < len(images[key]) and images[key][t] is not None:
+                    rec.log(f"model/{key}/{part}", _image(key, images[key][t]))
+
+
+def log_cem(rec: rr.RecordingStream, samples: np.ndarray, elites: np.ndarray, plan: np.ndarray, size: int) -> None:
+    """The last CEM iteration's candidate picks (grey), elite picks (green) and the plan's arrow."""
+    rec.set_time("step", sequence=0)
+    rec.log("images/rgb/cem/candidates", rr.Points2D(to_pixels(samples[:, :2], size), colors=[[150, 150, 150]],
+                                                     radii=0.3))
+    rec.log("images/rgb/cem/elites", rr.Points2D(to_pixels(elites[:, :2], size), colors=[[40, 220, 90]], radii=0.5))
+    pick, place = to_pixels(plan[:2], size), to_pixels(plan[2:], size)
+    rec.log("images/rgb/cem/plan", rr.Arrows2D(origins=[pick], vectors=[place - pick], colors=[[255, 200, 0]]))
+
+
+def _image(key: str, value: np.ndarray):
+    if key == "depth":
+        return rr.DepthImage(np.asarray(value, dtype=np.float32)[..., 0], meter=1.0)
+    if key == "mask":
+        return rr.Image((np.clip(np.asarray(value), 0, 1) * 255).astype(np.uint8))
+    return rr.Image(np.clip(np.asarray(value), 0, 255).astype(np.uint8))

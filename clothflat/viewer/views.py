@@ -1,0 +1,129 @@
+"""`clothflat view dataset|rollout|model`: gather an episode and log it with `recording`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from clothflat.data.cache import build_cache
+from clothflat.data.lerobot_io import read_episode_table
+from clothflat.env.coverage import normalised_improvement
+from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
+
+
+def dataset_episode(root: str | Path, index: int) -> tuple[dict, dict]:
+    """Arrays of episode `index` of a dataset, and its metadata record."""
+    cache = build_cache(root, progress=False)
+    if not 0 <= index < cache.num_episodes:
+        raise ValueError(f"episode {index} is not in {root} (it has {cache.num_episodes})")
+    start, length = cache.episode_start[index], cache.episode_length[index]
+    rows = slice(start, start + length)
+    a = {k: np.asarray(v[rows]) for k, v in cache.arrays.items()}
+    episode = {k: a[k] for k in cache.image_keys}
+    episode.update(action=a["action"][:-1], reward=a["reward"][:-1], mispick=a["mispick"][:-1], nc=a["nc"],
+                   ni=np.array([normalised_improvement(x, a["nc"][0]) for x in a["nc"]]))
+    return episode, read_episode_table(root)[index]
+
+
+def view_dataset(root: str | Path, index: int, save: str | Path | None = None) -> None:
+    """Log a dataset episode."""
+    episode, record = dataset_episode(root, index)
+    rec = open_recording(f"dataset-{Path(root).name}-{index}", save)
+    text = "\n".join(f"- **{k}**: {v}" for k, v in sorted(record.items()))
+    log_episode(rec, episode, f"## {Path(root).name}, episode {index}\n\n{text}")
+    rec.flush()
+
+
+def replay_rollout(result: dict, index: int) -> dict:
+    """Re-simulate episode `index` of an eval result from its bank state and recorded actions."""
+    from clothflat.env import ClothFlattenEnv, load_states
+
+    if not 0 <= index < len(result["episodes"]):
+        raise ValueError(f"episode {index} is not in the result (it has {len(result['episodes'])})")
+    e = result["episodes"][index]
+    bank = load_states(result["config"]["states"])
+    env = ClothFlattenEnv()
+    try:
+        obs, info = env.reset(options={"state": bank[e["bank_index"]]})
+        frames = {k: [obs[k]] for k in ("rgb", "depth", "mask")}
+        nc, ni, reward, mispick = [info["nc"]], [info["ni"]], [], []
+        for action in e["actions"]:
+            obs, r, _, _, info = env.step(np.asarray(action))
+            for k in frames:
+                frames[k].append(obs[k])
+            nc.append(info["nc"]), ni.append(info["ni"]), reward.append(r), mispick.append(info["mispick"])
+    finally:
+        env.close()
+    return {**{k: np.stack(v) for k, v in frames.items()}, "action": np.asarray(e["actions"]).reshape(-1, 4),
+            "nc": np.asarray(nc), "ni": np.asarray(ni), "reward": np.asarray(reward), "mispick": np.asarray(mispick)}
+
+
+def view_rollout(result_path: str | Path, index: int, save: str | Path | None = None) -> None:
+    """Log an evaluation rollout (re-simulated, so every step's images are shown)."""
+    result = json.loads(Path(result_path).read_text())
+    episode = replay_rollout(result, index)
+    e = result["episodes"][index]
+    rec = open_recording(f"rollout-{result['label']}-{index}", save)
+    log_episode(rec, episode, f"## {result['label']}, eval episode {index}\n\n- tier {e['tier']}\n"
+                              f"- bank index {e['bank_index']}\n- NC {e['nc'][0]:.3f} -> {e['nc'][-1]:.3f}")
+    rec.flush()
+
+
+def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str | Path | None = None) -> None:
+    """Log a dataset episode with the model's posterior reconstructions and open-loop prior predictions of
+    every decoded key, and the CEM candidates and elites of the planning step at the first frame."""
+    from clothflat.data.lerobot_io import observation_to_lerobot
+    from clothflat.eval.runner import make_actor
+    from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH
+
+    actor = make_actor(str(checkpoint), seed=0)
+    policy = actor.policy
+    model = policy.model
+    episode, record = dataset_episode(root, index)
+    images = {k: torch.from_numpy(_model_scale(k, episode[k]))[None] for k in model.inputs}
+    actions = torch.from_numpy(np.concatenate([episode["action"], np.zeros((1, 4), np.float32)]))[None]
+    with torch.no_grad():
+        post, _ = model.transition.observe(model.encode(images), actions, sample=False)
+        posterior = model.decode(post)
+        first = [getattr(post, f)[:, 0] for f in ("h", "z")]
+        rolled = model.transition.imagine(*first, actions[:, :-1], sample=False)
+        prior = model.decode(rolled)
+
+    def to_view(key, x):
+        x = x[0].permute(0, 2, 3, 1).numpy() + 0.5
+        if key == "rgb":
+            return x * 255
+        if key == "depth":
+            return TABLE_DEPTH - x * DEPTH_SCALE
+        return x
+
+    truth = {k: [episode[k][t] if k != "mask" else episode[k][t][..., None].astype(np.float32)
+                 for t in range(len(episode["nc"]))] for k in model.outputs}
+    post_views = {k: list(to_view(k, v)) for k, v in posterior.items()}
+    prior_views = {k: [None, *to_view(k, v)] for k, v in prior.items()}
+    rec = open_recording(f"model-{Path(checkpoint).name}-{index}", save, tuple(model.outputs))
+    log_episode(rec, episode, f"## model {Path(checkpoint).name} on {Path(root).name}, episode {index}\n\n"
+                              f"- policy: {record['policy']}")
+    log_model_views(rec, truth, post_views, prior_views)
+    obs = {"rgb": episode["rgb"][0], "depth": episode["depth"][0] if "depth" in episode else None,
+           "mask": episode["mask"][0] if "mask" in episode else None}
+    keys = tuple(k for k, v in obs.items() if v is not None)
+    policy.reset()
+    plan = policy.select_action(observation_to_lerobot(obs, keys))[0].numpy()
+    samples, top = policy.last_plan_trace[-1]
+    log_cem(rec, samples[:, 0].numpy(), samples[top, 0].numpy(), plan, episode["rgb"].shape[1])
+    rec.flush()
+
+
+def _model_scale(key: str, images: np.ndarray) -> np.ndarray:
+    """Episode images (T, H, W, C) to the model's input scale (T, C, H, W)."""
+    from clothflat.policies.planet_clothpick.world_model import to_model_images
+
+    x = torch.from_numpy(np.asarray(images, dtype=np.float32))
+    x = x.permute(0, 3, 1, 2) if x.ndim == 4 else x[:, None]
+    if key == "rgb":
+        x = x / 255.0
+    return to_model_images({key: x})[key].numpy()

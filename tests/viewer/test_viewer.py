@@ -1,0 +1,76 @@
+import os
+import subprocess
+import sys
+from collections import Counter
+
+import pytest
+
+from clothflat.cli import main
+from clothflat.eval.evaluate import evaluate, write_result
+
+
+def entity_rows(path) -> Counter:
+    """Rows per entity path in a recording, read back with rerun's own reader."""
+    import rerun.chunk as chunk
+
+    rows: Counter = Counter()
+    for c in chunk.RrdReader(str(path)).store().stream():
+        rows[c.entity_path] += c.num_rows
+    return rows
+
+
+def verify(path) -> None:
+    rerun = os.path.join(os.path.dirname(sys.executable), "rerun")
+    run = subprocess.run([rerun, "rrd", "verify", str(path)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_dataset_view_records_every_step(dataset, recipe, tmp_path):
+    out = tmp_path / "ep.rrd"
+    assert main(["view", "dataset", str(dataset), "--episode", "1", "--save", str(out)]) == 0
+    rows = entity_rows(out)
+    frames = recipe.steps + 1
+    assert rows["/images/rgb"] == frames and rows["/images/depth"] == frames and rows["/images/mask"] == frames
+    assert rows["/plots/nc"] == frames and rows["/plots/ni"] == frames and rows["/plots/reward"] == recipe.steps
+    assert rows["/images/rgb/action"] == frames  # an arrow per action, cleared on the final frame
+    assert rows["/info"] == 1
+    verify(out)
+    with pytest.raises(ValueError, match="episode 99"):
+        from clothflat.viewer.views import view_dataset
+
+        view_dataset(dataset, 99, tmp_path / "none.rrd")
+
+
+def test_rollout_view_replays_the_recorded_actions(tmp_path):
+    result = evaluate("corner-pull", episodes=2, steps=3, seed=0)
+    path = write_result(result, tmp_path / "eval")["json"]
+    from clothflat.viewer.views import replay_rollout
+
+    replay = replay_rollout(result, 1)
+    assert list(replay["nc"]) == result["episodes"][1]["nc"]  # the replay is the same rollout
+    out = tmp_path / "rollout.rrd"
+    assert main(["view", "rollout", str(path), "--episode", "1", "--save", str(out)]) == 0
+    rows = entity_rows(out)
+    assert rows["/images/rgb"] == 4 and rows["/plots/reward"] == 3
+    verify(out)
+
+
+def test_model_view_shows_reconstructions_predictions_and_cem(dataset, recipe, tmp_path):
+    from clothflat.training.flags import parse_train_flags
+    from clothflat.training.train import train
+
+    tiny = {"cnn_depth": 8, "embedding": 256, "deter": 32, "stoch": 8, "hidden": 32, "sequence_length": 4,
+            "population": 200, "iterations": 3, "outputs": "rgb+mask"}
+    train(parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
+                             "--batch_size=2", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in tiny.items())]),
+          progress=False)
+    out = tmp_path / "model.rrd"
+    ckpt = tmp_path / "run" / "checkpoints" / "last"
+    assert main(["view", "model", str(ckpt), "--dataset", str(dataset), "--episode", "0", "--save", str(out)]) == 0
+    rows = entity_rows(out)
+    frames = recipe.steps + 1
+    for key in ("rgb", "mask"):
+        assert rows[f"/model/{key}/truth"] == frames and rows[f"/model/{key}/posterior"] == frames
+        assert rows[f"/model/{key}/prior"] == frames - 1  # open-loop predictions from the first state
+    assert rows["/images/rgb/cem/candidates"] == 1 and rows["/images/rgb/cem/elites"] == 1
+    verify(out)
