@@ -140,6 +140,19 @@ def _view(args: argparse.Namespace) -> None:
     print(f"wrote {args.save}" if args.save else "sent to the rerun viewer")
 
 
+def _diagnose(args: argparse.Namespace) -> None:
+    import json as _json
+
+    from clothflat.eval.runner import make_actor
+    from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
+
+    actor = make_actor(args.checkpoint, seed=0)
+    result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
+    print(format_diagnosis(result))
+    if args.out:
+        Path(args.out).write_text(_json.dumps(result, indent=1))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
@@ -225,6 +238,14 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
     view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
     view.set_defaults(func=_view)
+
+    diag = sub.add_parser("diagnose", help="held-out model diagnostics: reconstruction, ΔNC error, sign accuracy")
+    diag.add_argument("checkpoint")
+    diag.add_argument("--dataset", required=True)
+    diag.add_argument("--split", default="test")
+    diag.add_argument("--episodes", type=int, default=100)
+    diag.add_argument("--out", help="also write the figures as JSON")
+    diag.set_defaults(func=_diagnose)
 
     demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
     demo.add_argument("--out", default="outputs/demo")

@@ -51,11 +51,16 @@ class SequenceCache:
         ep = pool[rng.integers(len(pool), size=batch)]
         room = np.maximum(self.episode_length[ep] - length, 0)
         start = self.episode_start[ep] + (rng.random(batch) * (room + 1)).astype(int)
+        return self.gather(ep, start, length)
+
+    def gather(self, ep: np.ndarray, start: np.ndarray, length: int) -> dict:
+        """Windows of `length` frames from frame indices `start` inside episodes `ep` (padding past the end)."""
+        ep, start = np.asarray(ep), np.asarray(start)
         offset = np.arange(length)
         is_pad = offset[None, :] >= self.episode_length[ep][:, None] - (start - self.episode_start[ep])[:, None]
         last = (self.episode_start[ep] + self.episode_length[ep] - 1)[:, None]
         index = np.minimum(start[:, None] + offset[None, :], last)
-        out = {name: np.asarray(array[index.ravel()]).reshape(batch, length, *array.shape[1:])
+        out = {name: np.asarray(array[index.ravel()]).reshape(len(ep), length, *array.shape[1:])
                for name, array in self.arrays.items()}
         out["is_pad"] = is_pad
         return out

@@ -22,8 +22,12 @@ CHECKPOINTS = "checkpoints"
 
 def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],
                 episodes: np.ndarray | None = None) -> dict[str, torch.Tensor]:
-    """A (batch, length) window batch in the layout LeRobot's loader gives with delta indices."""
-    b = cache.sample(batch, length, rng, episodes)
+    """A random (batch, length) window batch in the layout LeRobot's loader gives with delta indices."""
+    return to_lerobot_batch(cache.sample(batch, length, rng, episodes), keys)
+
+
+def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm)."""
     out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
            "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
     for key in keys:

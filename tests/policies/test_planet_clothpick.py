@@ -179,3 +179,25 @@ def test_cpu_and_cuda_share_one_code_path(dataset):
         loss, _ = policy.forward({k: v.to(device) for k, v in batch.items()})
         losses.append(float(loss))
     assert losses[0] == pytest.approx(losses[1], rel=1e-3)
+
+
+@pytest.mark.parametrize("head", ["reward", "nc"])
+def test_diagnostics_compare_against_the_no_change_predictor(dataset, head):
+    import pyarrow.parquet as pq
+
+    from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
+
+    policy = _policy(head=head, outputs="rgb+mask")
+    d = diagnose(policy, dataset, split="train")
+    assert d["episodes"] == 4 and np.isfinite(d["change_mse"]) and 0 <= d["sign_accuracy"] <= 1
+    assert d["rgb_posterior_mse"] > 0 and d["mask_prior_mse"] > 0
+    table = pq.read_table(next((dataset / "data").rglob("*.parquet")),
+                          columns=["observation.nc", "next.reward", "episode_index"]).to_pydict()
+    nc = np.ravel(table["observation.nc"])
+    reward = np.ravel(table["next.reward"])
+    ep = np.array(table["episode_index"])
+    steps = [(i, i + 1) for i in range(len(nc) - 1) if ep[i] == ep[i + 1] and ep[i] < 4 and abs(reward[i]) < 0.5 - 1e-6]
+    baseline = np.mean([(nc[j] - nc[i]) ** 2 for i, j in steps])
+    assert d["non_penalty_steps"] == len(steps)
+    assert d["change_mse_no_change"] == pytest.approx(baseline, rel=1e-4)
+    assert "beats the no-change predictor" in format_diagnosis(d)
