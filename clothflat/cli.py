@@ -37,7 +37,10 @@ def _states_info(args: argparse.Namespace) -> None:
 def _demo(args: argparse.Namespace) -> None:
     from clothflat.demo import run_demo
 
-    run_demo(out=Path(args.out), episodes_per_tier=args.episodes_per_tier, steps=args.steps, seed=args.seed)
+    from clothflat.data.recipe import load_recipe
+
+    run_demo(out=Path(args.out), recipe=load_recipe(args.recipe), train_steps=args.train_steps,
+             per_tier=args.episodes_per_tier, steps=args.steps, workers=args.workers, seed=args.seed)
 
 
 def _generate(args: argparse.Namespace) -> None:
@@ -247,8 +250,11 @@ def build_parser() -> argparse.ArgumentParser:
     diag.add_argument("--out", help="also write the figures as JSON")
     diag.set_defaults(func=_diagnose)
 
-    demo = sub.add_parser("demo", help="roll out simple policies on a few eval states; print NC, write PNGs")
+    demo = sub.add_parser("demo", help="tiny dataset -> cpu-tiny training -> evaluation table, plots, rerun file")
     demo.add_argument("--out", default="outputs/demo")
+    demo.add_argument("--recipe", default="tiny")
+    demo.add_argument("--train-steps", type=int, help="default: the cpu-tiny preset's")
+    demo.add_argument("--workers", type=int, default=2)
     demo.add_argument("--episodes-per-tier", type=int, default=1)
     demo.add_argument("--steps", type=int, default=10)
     demo.add_argument("--seed", type=int, default=0)

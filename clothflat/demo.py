@@ -1,71 +1,69 @@
-"""The README's main job for now: roll out simple policies on eval states, print NC, write PNGs."""
+"""`clothflat demo`, the README's main job: the tiny dataset -> cpu-tiny training -> evaluation of
+ClothMaskPick-MPC, MPC-CEM and scripted baselines on a few eval states per tier -> a table, plots and a
+rerun recording. Each stage reuses its output when re-run."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-import numpy as np
+from clothflat.data.generate import generate
+from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.data.recipe import Recipe, load_recipe
+from clothflat.eval.evaluate import evaluate, write_result
+from clothflat.eval.report import markdown_table, plot_results
+from clothflat.eval.runner import NO_OP
+from clothflat.training.flags import parse_train_flags
+from clothflat.training.train import train
 
-from clothflat.env import ClothFlattenEnv, load_states
-from clothflat.experts import make_policy
-
-DEMO_POLICIES = ("random", "corner-pull")
-
-
-def pick_states(bank, per_tier: int) -> list[int]:
-    """Indices of the first `per_tier` states of each tier in the bank."""
-    chosen = []
-    for tier in sorted(t for t in bank.tier_counts() if t >= 0):
-        chosen.extend(np.flatnonzero(bank.tier == tier)[:per_tier].tolist())
-    return chosen
+BASELINES = ("oracle", "random", "mask-random")
+PRESET = Path(__file__).resolve().parents[1] / "policies" / "cpu-tiny.json"
 
 
-def rollout(env: ClothFlattenEnv, policy, state: dict, steps: int) -> dict:
-    """One episode from `state`: NC per step (step 0 = initial) and the RGB frames."""
-    obs, info = env.reset(options={"state": state})
-    nc, frames = [info["nc"]], [obs["rgb"]]
-    for _ in range(steps):
-        obs, _, _, _, info = env.step(policy(obs, info))
-        nc.append(info["nc"])
-        frames.append(obs["rgb"])
-    return {"nc": np.array(nc), "frames": np.stack(frames)}
+def _stage(name: str, path: Path, done: bool) -> bool:
+    print(f"[demo] {name}: {'reusing ' if done else ''}{path}", flush=True)
+    return done
 
 
-def run_demo(out: Path, episodes_per_tier: int = 1, steps: int = 10, seed: int = 0) -> dict:
-    """Roll out each demo policy on the same eval states; print the NC table and save PNGs in `out`."""
-    import matplotlib
+def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = None, per_tier: int = 1,
+             steps: int = 10, workers: int = 2, seed: int = 0) -> list[dict]:
+    """Run (or reuse) every stage under `out`; returns the evaluation results."""
+    out = Path(out)
+    recipe = recipe or load_recipe("tiny")
+    data = out / "dataset"
+    if not _stage("dataset", data, (data / CLOTHFLAT_META).exists()):
+        generate(recipe, data, workers=workers, resume=True)
+    run = out / "train"
+    checkpoint = run / "checkpoints" / "last"
+    flags = [f"--config_path={PRESET}", f"--dataset.root={data}", f"--output_dir={run}", "--policy.device=cpu",
+             f"--seed={seed}"] + ([f"--steps={train_steps}"] if train_steps else [])
+    cfg = parse_train_flags(flags)
+    trained = checkpoint.exists() and json.loads((checkpoint / "training_state" / "training_step.json")
+                                                 .read_text())["step"] >= cfg.steps
+    if not _stage("training", run, trained):
+        cfg.resume = checkpoint.exists()
+        train(cfg)
+    episodes = per_tier * 5
+    candidates = [("ClothMaskPick-MPC", str(checkpoint), {"mask_source": "env"}),
+                  ("MPC-CEM", str(checkpoint), {"mask_source": "none"}),
+                  *((name, name, {}) for name in BASELINES), ("no-op (initial NC)", NO_OP, {})]
+    results = []
+    for label, policy, overrides in candidates:
+        folder = out / "eval" / label.split(" ")[0]
+        path = folder / "result.json"
+        if not _stage(f"eval {label}", folder, path.exists()):
+            result = evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
+                              overrides=overrides)
+            write_result(result, folder)
+        results.append(json.loads(path.read_text()))
+    table = "\n\n".join(f"### {g}\n\n{markdown_table(results, g)}" for g in results[0]["summary"])
+    (out / "report.md").write_text(table + "\n")
+    plot_results(results, out / "report.png")
+    recording = out / "rollout.rrd"
+    from clothflat.viewer.views import view_rollout
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from PIL import Image
-
-    out.mkdir(parents=True, exist_ok=True)
-    bank = load_states("eval")
-    indices = pick_states(bank, episodes_per_tier)
-    env = ClothFlattenEnv()
-    results = {}
-    try:
-        for name in DEMO_POLICIES:
-            runs = [rollout(env, make_policy(name, seed=seed + i), bank[i], steps) for i in indices]
-            results[name] = np.stack([r["nc"] for r in runs])
-            strip = np.concatenate([np.concatenate(list(r["frames"]), axis=1) for r in runs], axis=0)
-            Image.fromarray(strip).save(out / f"frames_{name}.png")
-    finally:
-        env.close()
-    header = "step " + " ".join(f"{n:>12s}" for n in results)
-    print(f"mean NC over {len(indices)} eval states (tiers {sorted(set(bank.tier[indices].tolist()))})")
-    print(header)
-    for t in range(steps + 1):
-        print(f"{t:>4d} " + " ".join(f"{results[n][:, t].mean():>12.3f}" for n in results))
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    for name, nc in results.items():
-        ax.plot(nc.mean(axis=0), marker="o", label=name)
-    ax.set_xlabel("step")
-    ax.set_ylabel("normalised coverage")
-    ax.set_ylim(0, 1.02)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "nc_per_step.png", dpi=120)
-    plt.close(fig)
-    print(f"wrote {out / 'nc_per_step.png'} and frames_<policy>.png")
+    view_rollout(out / "eval" / "ClothMaskPick-MPC" / "result.json", 0, recording)
+    print(markdown_table(results, "all"))
+    print(f"\n[demo] dataset {data}\n[demo] checkpoint {checkpoint}\n[demo] tables {out / 'report.md'}\n"
+          f"[demo] plots {out / 'report.png'}\n[demo] rerun recording {recording} (open with: rerun {recording})")
     return results

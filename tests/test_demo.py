@@ -1,23 +1,28 @@
-import numpy as np
+import json
+
 import pytest
 
-from clothflat.demo import pick_states, run_demo
-from clothflat.env import load_states
+from clothflat.demo import run_demo
 
 
-def test_tiny_demo_writes_plots_and_starts_from_the_bank_nc(tmp_path):
-    results = run_demo(tmp_path, episodes_per_tier=1, steps=2)
-    bank = load_states("eval")
-    start = bank.initial_nc[pick_states(bank, 1)]
-    for name, nc in results.items():
-        assert nc.shape == (5, 3)
-        assert np.allclose(nc[:, 0], start)
-        assert ((nc >= 0) & (nc <= 1)).all()
-    for name in ("nc_per_step.png", "frames_random.png", "frames_corner-pull.png"):
-        assert (tmp_path / name).stat().st_size > 1000
+def test_tiny_demo_runs_every_stage_then_reuses_them(recipe, tmp_path, capsys):
+    results = run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
+    labels = [r["label"] for r in results]
+    assert labels == ["ClothMaskPick-MPC", "MPC-CEM", "oracle", "random", "mask-random", "no-op (initial NC)"]
+    for r in results:
+        assert r["summary"]["all"]["episodes"] == 5 and len(r["episodes"][0]["nc"]) == 3
+    assert (tmp_path / "report.md").read_text().count("ClothMaskPick-MPC") == 6  # all + five tiers
+    assert (tmp_path / "report.png").stat().st_size > 5000 and (tmp_path / "rollout.rrd").stat().st_size > 1000
+    first = capsys.readouterr().out
+    assert "reusing" not in first
+    run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
+    assert capsys.readouterr().out.count("reusing") == 8  # dataset, training, six evaluations
+    saved = json.loads((tmp_path / "eval" / "MPC-CEM" / "result.json").read_text())
+    assert saved["config"]["overrides"] == {"mask_source": "none"}
 
 
 @pytest.mark.slow
-def test_full_demo_corner_pulling_beats_random(tmp_path):
-    results = run_demo(tmp_path, episodes_per_tier=2, steps=10)
-    assert results["corner-pull"][:, -1].mean() > results["random"][:, -1].mean() + 0.1
+def test_full_demo_within_budget(tmp_path):
+    results = run_demo(tmp_path)
+    by_label = {r["label"]: r["summary"]["all"] for r in results}
+    assert by_label["oracle"]["nc@10"][0] > by_label["random"]["nc@10"][0]

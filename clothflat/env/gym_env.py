@@ -164,6 +164,7 @@ class ClothFlattenEnv(gym.Env):
             "ni": normalised_improvement(self._nc, self._initial_nc),
             "initial_nc": self._initial_nc,
             "success": is_success(self._nc, visible),
+            "is_success": is_success(self._nc, visible),  # the name LeRobot's evaluation reads
             "mispick": bool(mispick),
             "picked_vertex": int(vertex),
             "sim_steps": int(sim_steps),

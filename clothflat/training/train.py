@@ -64,13 +64,19 @@ def _step_seed(seed: int, step: int) -> int:
 
 
 def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -> Path:
-    """checkpoints/<step>/pretrained_model (config.json, model.safetensors) and training_state
+    """checkpoints/<step>/pretrained_model (config.json, model.safetensors, the processors) and training_state
     (optimizer, step); `checkpoints/last` points at the newest."""
     from lerobot.optim.optimizers import save_optimizer_state
+
+    from clothflat.policies.planet_clothpick.processor_planet_clothpick import (
+        make_planet_clothpick_pre_post_processors,
+    )
 
     ckpt = out / CHECKPOINTS / f"{step:06d}"
     tmp = ckpt.with_name(ckpt.name + ".tmp")
     policy.save_pretrained(tmp / "pretrained_model")
+    for processor in make_planet_clothpick_pre_post_processors(policy.config):
+        processor.save_pretrained(tmp / "pretrained_model")
     (tmp / "pretrained_model" / "train_config.json").write_text(json.dumps(cfg.__dict__, indent=2, default=str))
     (tmp / "training_state").mkdir(parents=True, exist_ok=True)
     save_optimizer_state(optimizer, tmp / "training_state")

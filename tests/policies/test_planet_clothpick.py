@@ -201,3 +201,16 @@ def test_diagnostics_compare_against_the_no_change_predictor(dataset, head):
     assert d["non_penalty_steps"] == len(steps)
     assert d["change_mse_no_change"] == pytest.approx(baseline, rel=1e-4)
     assert "beats the no-change predictor" in format_diagnosis(d)
+
+
+def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp_path):
+    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
+                             "--batch_size=2", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in TINY.items())])
+    train(cfg, progress=False)
+    cmd = [os.path.join(os.path.dirname(sys.executable), "lerobot-eval"),
+           f"--policy.path={tmp_path / 'run' / 'checkpoints' / 'last' / 'pretrained_model'}",
+           "--env.type=clothflat", "--env.discover_packages_path=clothflat.lerobot_plugins", "--env.episode_length=2",
+           "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}"]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "'n_episodes': 1" in run.stdout + run.stderr

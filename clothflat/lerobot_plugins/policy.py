@@ -1,0 +1,3 @@
+"""Registers the `planet_clothpick` policy config with LeRobot."""
+
+import clothflat.policies  # noqa: F401
