@@ -23,6 +23,7 @@ class TrainConfig:
     eval_freq: int = 0
     eval_episodes: int = 4
     resume: bool = False
+    time_budget_s: float = 0.0  # > 0: stop (and save) once training has run this long
     policy: dict = field(default_factory=dict)
 
 

@@ -131,6 +131,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                            episodes)
 
     policy.train()
+    began = time.perf_counter()
     data_s = model_s = 0.0
     bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc="training", unit="upd",
                disable=not progress)
@@ -162,11 +163,15 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                 bar.set_postfix(loss=f"{float(loss.detach()):.1f}", reward=f"{terms['reward']:.4f}",
                                 wait=f"{data_s / max(data_s + model_s, 1e-9):.0%}")
                 data_s = model_s = 0.0
-            if done % cfg.save_freq == 0 or done == cfg.steps:
+            out_of_time = cfg.time_budget_s > 0 and time.perf_counter() - began > cfg.time_budget_s
+            if done % cfg.save_freq == 0 or done == cfg.steps or out_of_time:
                 save_checkpoint(out, done, policy, optimizer, cfg)
             if evaluate is not None and cfg.eval_freq and done % cfg.eval_freq == 0:
                 policy.eval()
                 log.write(json.dumps({"step": done, "eval": evaluate(policy, done)}) + "\n")
                 policy.train()
+            if out_of_time:
+                log.write(json.dumps({"step": done, "stopped": f"time budget {cfg.time_budget_s:.0f} s"}) + "\n")
+                break
     log.close()
     return out

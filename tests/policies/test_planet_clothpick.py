@@ -214,3 +214,12 @@ def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
     assert run.returncode == 0, run.stderr[-3000:]
     assert "'n_episodes': 1" in run.stdout + run.stderr
+
+
+def test_time_budget_stops_and_saves(dataset, tmp_path):
+    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path}", "--steps=50", "--batch_size=2",
+                             "--policy.device=cpu", "--time_budget_s=0.001",
+                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
+    train(cfg, progress=False)
+    step = json.loads((tmp_path / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())
+    assert step["step"] == 1
