@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from table import print_table
+
 from clothflat.env import ClothConfig, ClothFlattenEnv
 from clothflat.env.camera import world_to_pixel
 
@@ -77,11 +79,11 @@ def main() -> None:
         cfg = ClothConfig(self_collision=True, solver_iterations=150)
         rows.append((16, "self-collision, 150 solver iterations", measure(cfg, args.actions, args.episodes)))
     keys = ["s/action", "s/episode", "steps/s", "render ms", "steps/action", "unstable"]
-    print(f"| grid | variant | {' | '.join(keys)} |")
-    print("|---|---|" + "---|" * len(keys))
+    table = []
     for res, label, r in rows:
-        cells = " | ".join(f"{r[k]:.3f}" if isinstance(r[k], float) else str(r[k]) for k in keys)
-        print(f"| {res}x{res} | {label} | {cells} |")
+        cells = [f"{r[k]:.3f}" if isinstance(r[k], float) else r[k] for k in keys]
+        table.append((f"{res}x{res}", label, *cells))
+    print_table(["grid", "variant", *keys], table)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,8 @@ import time
 
 import torch
 
+from table import print_table
+
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv
 from clothflat.planning import CEMConfig, cem_plan, on_mask
@@ -81,10 +83,8 @@ def main() -> None:
     on = float(on_mask(torch.zeros(1, 2), torch.from_numpy(obs["mask"]))[0])
     print(f"CEM {args.population} x {args.iterations}, horizon 1, device {args.device}, "
           f"mask covers {obs['mask'].mean():.0%} of the image (centre on mask: {bool(on)})")
-    print("| planner | dtype | s / action | speed-up vs straightforward fp32 |")
-    print("|---|---|---|---|")
-    for name, dtype, t in rows:
-        print(f"| {name} | {dtype} | {t:.3f} | {base['fp32'] / t:.1f}x |")
+    print_table(["planner", "dtype", "s / action", "speed-up vs straightforward fp32"],
+                [(name, dtype, f"{t:.3f}", f"{base['fp32'] / t:.1f}x") for name, dtype, t in rows])
 
 
 if __name__ == "__main__":

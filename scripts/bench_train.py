@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from table import print_table
+
 from clothflat.data.cache import build_cache
 from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
 from clothflat.training.train import cache_batch, make_policy
@@ -82,10 +84,7 @@ def main() -> None:
     rows.append(("loader, cpu-small batch", "stock LeRobotDataset per item", f"{naive * 1000:.0f} ms per batch"))
     rows.append(("model, cpu-small batch", "bf16 update", f"{model * 1000:.0f} ms per update"))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    print("| measure | variant | value |")
-    print("|---|---|---|")
-    for row in rows:
-        print(f"| {' | '.join(row)} |")
+    print_table(["measure", "variant", "value"], rows)
 
 
 if __name__ == "__main__":
