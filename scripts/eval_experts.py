@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
+from table import print_table  # noqa: E402  (scripts/table.py)
 
 REPORT_STEPS = (5, 10, 20)
 
@@ -49,11 +50,10 @@ def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed
     return results
 
 
-def table(results: dict, steps: int) -> str:
-    """Markdown: one row per policy and tier, plus tiers 2-4 and all tiers pooled."""
+def rows(results: dict, steps: int) -> tuple[list[str], list[tuple]]:
+    """Header and rows: one per policy and tier, plus tiers 2-4 and all tiers pooled."""
     cols = [s for s in REPORT_STEPS if s <= steps]
-    lines = ["| policy | tier | episodes | NC0 | " + " | ".join(f"step {s}" for s in cols) + " |",
-             "|---|---|---|---|" + "---|" * len(cols)]
+    out = []
     for name, per_tier in results.items():
         groups = [(str(t), nc) for t, nc in per_tier.items()]
         hard = [nc for t, nc in per_tier.items() if t >= 2]
@@ -61,9 +61,8 @@ def table(results: dict, steps: int) -> str:
             groups.append(("2-4", np.concatenate(hard)))
         groups.append(("all", np.concatenate(list(per_tier.values()))))
         for label, nc in groups:
-            values = " | ".join(f"{nc[:, s].mean():.3f}" for s in cols)
-            lines.append(f"| {name} | {label} | {len(nc)} | {nc[:, 0].mean():.3f} | {values} |")
-    return "\n".join(lines)
+            out.append((name, label, len(nc), f"{nc[:, 0].mean():.3f}", *(f"{nc[:, s].mean():.3f}" for s in cols)))
+    return ["policy", "tier", "episodes", "NC0", *(f"step {s}" for s in cols)], out
 
 
 def main() -> None:
@@ -77,7 +76,7 @@ def main() -> None:
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         parser.error(f"unknown policies {unknown}; choose from {sorted(POLICIES)}")
-    print(table(evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed), args.steps))
+    print_table(*rows(evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed), args.steps))
 
 
 if __name__ == "__main__":

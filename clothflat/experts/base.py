@@ -7,6 +7,8 @@ import numpy as np
 from clothflat.env.config import ClothConfig
 from clothflat.experts.geometry import corner_ids, noop_point, to_action
 
+NOISE = 0.05  # the noisy experts' uniform error per action coordinate: 5% of pixel space
+
 
 class Expert:
     """A seeded policy `policy(obs, info) -> float32 (4,)` with uniform action noise of `noise` per

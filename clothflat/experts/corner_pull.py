@@ -17,6 +17,9 @@ class CornerPullPolicy:
         self.reach = reach
         self.noise = noise
 
+    def reset(self) -> None:
+        """Nothing to clear between episodes."""
+
     def __call__(self, obs: dict, info: dict) -> np.ndarray:
         mask = np.asarray(obs["mask"])
         size = mask.shape[0]

@@ -74,10 +74,11 @@ def find_pick(vertices: np.ndarray, vertex: int, config: ClothConfig, radius: fl
     centre = vertices[vertex, :2]
     points = round_trip(np.r_[centre[None], centre + np.stack([ox[disc], oy[disc]], axis=1)], c.view_half_extent)
     taken = grasp_many(vertices, points, c.grasp_reach, c.grasp_tie_band)
-    ring = np.abs(np.stack(divmod(np.maximum(taken, 0), n), 1) - np.array(divmod(int(vertex), n))).max(axis=1)
-    manhattan = np.abs(np.stack(divmod(np.maximum(taken, 0), n), 1) - np.array(divmod(int(vertex), n))).sum(axis=1)
+    grid_step = np.abs(np.stack(divmod(np.maximum(taken, 0), n), 1) - np.array(divmod(int(vertex), n)))
+    ring, manhattan = grid_step.max(axis=1), grid_step.sum(axis=1)
     gap = np.linalg.norm(points - vertices[np.maximum(taken, 0), :2], axis=1)
-    ok = (taken >= 0) & (ring <= rings) & (np.hypot(*(points - centre).T) <= radius + np.maximum(ring - 1, 0) * c.spacing)
+    within = np.linalg.norm(points - centre, axis=1) <= radius + np.maximum(ring - 1, 0) * c.spacing + 1e-9
+    ok = (taken >= 0) & (ring <= rings) & within
     if not ok.any():
         return None
     best = np.flatnonzero(ok)[np.lexsort((gap[ok], manhattan[ok], ring[ok]))[0]]
@@ -97,20 +98,27 @@ class Pose:
         return self.centre + scale * flat @ self.rotation.T
 
 
-def fit_pose(points: np.ndarray, flat: np.ndarray, max_shift: float = 0.04) -> Pose:
-    """Least-squares rotation or reflection (Kabsch, both tried) of `flat` onto `points` (K, 2).
+def fit_pose(points: np.ndarray, flat: np.ndarray, max_shift: float = 0.04, weights: np.ndarray | None = None,
+             angle_step: float = 0.0) -> Pose:
+    """Least-squares rotation and rotation-with-reflection (Kabsch) of `flat` onto `points` (K, 2).
 
-    The centre is the points' mean, pulled to within `max_shift` of the origin (the view centre).
+    Of the two, the one with the smaller residual weighted by `weights` (default equal) wins. A positive
+    `angle_step` (radians) snaps the rotation angle to its multiples (pi / 2: an axis-aligned square). The
+    centre is the points' mean, pulled to within `max_shift` of the origin (the view centre).
     """
-    mean = points.mean(axis=0)
-    flat_mean = flat.mean(axis=0)
-    h = (flat - flat_mean).T @ (points - mean)
-    u, _, vt = np.linalg.svd(h)
+    w = np.ones(len(points)) if weights is None else np.asarray(weights, dtype=float)
+    mean, flat_mean = points.mean(axis=0), flat.mean(axis=0)
+    u, _, vt = np.linalg.svd((flat - flat_mean).T @ (points - mean))
     best, best_err = None, np.inf
     for sign in (1.0, -1.0):
-        rot = vt.T @ np.diag([1.0, sign]) @ u.T
-        err = np.sum((mean + (flat - flat_mean) @ rot.T - points) ** 2)
-        if err < best_err:
+        reflect = np.diag([1.0, sign])
+        rot = vt.T @ reflect @ u.T
+        if angle_step > 0:
+            proper = rot @ reflect
+            angle = np.round(np.arctan2(proper[1, 0], proper[0, 0]) / angle_step) * angle_step
+            rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]) @ reflect
+        err = w @ np.sum((mean + (flat - flat_mean) @ rot.T - points) ** 2, axis=1)
+        if err < best_err - 1e-12:
             best, best_err = rot, err
     shift = np.linalg.norm(mean)
     centre = mean if shift <= max_shift else mean * (max_shift / shift)

@@ -11,5 +11,8 @@ class RandomPolicy:
     def __init__(self, seed: int = 0):
         self.rng = np.random.default_rng(seed)
 
+    def reset(self) -> None:
+        """Nothing to clear between episodes."""
+
     def __call__(self, obs: dict, info: dict) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, 4).astype(np.float32)
