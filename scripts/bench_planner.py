@@ -59,18 +59,20 @@ def main() -> None:
     cem = CEMConfig(args.population, args.iterations)
     rows = []
     for dtype in ("fp32", "bf16"):
-        policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device=args.device, population=args.population,
-                                                             iterations=args.iterations, planner_dtype=dtype))
-        policy = policy.to(args.device).eval()
         autocast = torch.autocast(torch.device(args.device).type, dtype=torch.bfloat16) if dtype == "bf16" \
             else contextlib.nullcontext()
-        for name in ("straightforward", "ours"):
+        for name in ("straightforward", "ours, all iterations", "ours, stop at collapse"):
+            stop = 1e-3 if name.endswith("collapse") else 0.0
+            torch.manual_seed(0)  # the same weights for every row
+            policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(
+                device=args.device, population=args.population, iterations=args.iterations, planner_dtype=dtype,
+                planner_stop_std=stop)).to(args.device).eval()
             times = []
             for _ in range(args.repeats):
                 policy.reset()
                 t0 = time.perf_counter()
                 with torch.no_grad():
-                    if name == "ours":
+                    if name.startswith("ours"):
                         policy.select_action(batch)
                     else:
                         with autocast:
@@ -78,13 +80,14 @@ def main() -> None:
                 if args.device.startswith("cuda"):
                     torch.cuda.synchronize()
                 times.append(time.perf_counter() - t0)
-            rows.append((name, dtype, min(times)))
-    base = {d: t for n, d, t in rows if n == "straightforward"}
+            iterations = len(policy.last_plan_trace) if name.startswith("ours") else args.iterations
+            rows.append((name, dtype, min(times), iterations))
+    base = {d: t for n, d, t, _ in rows if n == "straightforward"}
     on = float(on_mask(torch.zeros(1, 2), torch.from_numpy(obs["mask"]))[0])
     print(f"CEM {args.population} x {args.iterations}, horizon 1, device {args.device}, "
           f"mask covers {obs['mask'].mean():.0%} of the image (centre on mask: {bool(on)})")
-    print_table(["planner", "dtype", "s / action", "speed-up vs straightforward fp32"],
-                [(name, dtype, f"{t:.3f}", f"{base['fp32'] / t:.1f}x") for name, dtype, t in rows])
+    print_table(["planner", "dtype", "iterations run", "s / action", "speed-up vs straightforward fp32"],
+                [(name, dtype, it, f"{t:.3f}", f"{base['fp32'] / t:.1f}x") for name, dtype, t, it in rows])
 
 
 if __name__ == "__main__":

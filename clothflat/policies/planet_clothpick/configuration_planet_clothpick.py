@@ -31,7 +31,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
     Acting: `belief` "reset" re-encodes each observation from a zero belief (the authors' code), "filter"
     carries the belief across steps; CEM with `population` x `iterations`, `elite_fraction`,
-    `horizon`, `planner_returns` ("mean" or "best"); `mask_source` "env" (ClothMaskPick-MPC with the
+    `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std` (stop once the sampling
+    distribution has collapsed below this std; 0 runs every iteration); `mask_source` "env" (ClothMaskPick-MPC with the
     observed mask), "model" (the decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32
     or bf16 (autocast).
     """
@@ -77,6 +78,7 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     elite_fraction: float = 0.1
     horizon: int = 1
     planner_returns: str = "mean"
+    planner_stop_std: float = 1e-3
     mask_source: str = "env"
     planner_dtype: str = "fp32"
     seed: int = 0

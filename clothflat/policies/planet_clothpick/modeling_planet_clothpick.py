@@ -143,7 +143,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         state = t.posterior(h, embed, sample=False)
         mask = self._plan_mask(batch, state)
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
-                        mask_pick=mask is not None)
+                        mask_pick=mask is not None, stop_std=c.planner_stop_std)
         autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
             else contextlib.nullcontext()
         self.last_plan_trace = []
