@@ -115,7 +115,7 @@ def build_shard(recipe: Recipe, shard: int, root: Path, progress=None) -> Path:
         episode, meta = run_episode(recipe, spec, bank)
         for frame in episode_frames(episode, recipe.image_keys):
             ds.add_frame(frame)
-        ds.save_episode()
+        ds.save_episode(parallel_encoding=False)  # workers are daemonic processes: no encoder pool of their own
         records.append(meta)
         if progress is not None:
             progress(1)

@@ -96,3 +96,15 @@ def test_sigkill_then_resume_gives_the_uninterrupted_bytes(dataset, recipe_file,
     resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert dataset_digest(out) == dataset_digest(dataset)
+
+
+def test_video_storage_with_two_workers_loads_in_stock_lerobot(recipe, tmp_path):
+    import dataclasses
+
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    video = dataclasses.replace(recipe, storage="video")
+    out = generate(video, tmp_path / "video", workers=2, progress=False)
+    assert list((out / "videos").rglob("*.mp4"))
+    ds = LeRobotDataset("clothflat/unit", root=out, video_backend="pyav")
+    assert len(ds) == 5 * (recipe.steps + 1) and ds[0]["observation.images.rgb"].shape == (3, 64, 64)
