@@ -11,37 +11,38 @@ from clothflat.eval.runner import select_states
 
 
 @pytest.fixture(scope="module")
-def corner_result():
-    return evaluate("corner-pull", episodes=5, steps=5, seed=1)
+def oracle_result():
+    return evaluate("oracle", episodes=5, steps=5, seed=1)
 
 
-def test_result_is_well_formed_per_tier(corner_result, tmp_path):
-    summary = corner_result["summary"]
+def test_result_is_well_formed_per_tier(oracle_result, tmp_path):
+    summary = oracle_result["summary"]
     assert set(summary) == {"tier 0", "tier 1", "tier 2", "tier 3", "tier 4", "all"}
     assert summary["all"]["episodes"] == 5 and all(summary[f"tier {t}"]["episodes"] == 1 for t in range(5))
     for row in summary.values():
         assert 0 <= row["nc@5"][0] <= 1 and row["nc@5"][1] >= 0 and 0 <= row["ni@5"][0] <= 1
         assert 0 <= row["success"] <= 1 and 0 <= row["mispick_rate"] <= 1
     bank = load_states("eval")
-    for e in corner_result["episodes"]:
+    for e in oracle_result["episodes"]:
         assert e["nc"][0] == pytest.approx(bank.initial_nc[e["bank_index"]]) and len(e["nc"]) == 6
-    paths = write_result(corner_result, tmp_path)
+    paths = write_result(oracle_result, tmp_path)
     table = paths["markdown"].read_text()
     assert "### tier 3" in table and "NC / NI @5" in table and paths["plot"].stat().st_size > 5000
+    assert summary["all"]["nc@5"][0] > summary["all"]["initial_nc"] + 0.1  # the oracle flattens
     assert json.loads(paths["json"].read_text())["config"]["steps"] == 5
 
 
-def test_same_seed_reproduces_exactly_and_ray_agrees(corner_result):
-    again = evaluate("corner-pull", episodes=5, steps=5, seed=1, workers=2)
-    assert [e["nc"] for e in again["episodes"]] == [e["nc"] for e in corner_result["episodes"]]
+def test_same_seed_reproduces_exactly_and_ray_agrees(oracle_result):
+    again = evaluate("oracle", episodes=5, steps=5, seed=1, workers=2)
+    assert [e["nc"] for e in again["episodes"]] == [e["nc"] for e in oracle_result["episodes"]]
     import ray
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        on_ray = evaluate("corner-pull", episodes=5, steps=5, seed=1, workers=2, backend="ray")
+        on_ray = evaluate("oracle", episodes=5, steps=5, seed=1, workers=2, backend="ray")
     finally:
         ray.shutdown()
-    assert [e["actions"] for e in on_ray["episodes"]] == [e["actions"] for e in corner_result["episodes"]]
+    assert [e["actions"] for e in on_ray["episodes"]] == [e["actions"] for e in oracle_result["episodes"]]
 
 
 def test_no_op_row_keeps_the_initial_nc():
@@ -66,12 +67,14 @@ def test_ni_summary_edge_cases():
     assert s["tier 0"]["initial_nc"] == 1.0 and "nc@5" not in s["all"]  # 2-step episodes report no step 5
 
 
-def test_report_lays_results_side_by_side_with_the_paper(corner_result, tmp_path, capsys):
-    a = write_result(corner_result, tmp_path / "a")["json"]
-    other = {**corner_result, "label": "other"}
+def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path, capsys):
+    a = write_result(oracle_result, tmp_path / "a")["json"]
+    other = {**oracle_result, "label": "other"}
     b = write_result(other, tmp_path / "b")["json"]
     assert main(["report", str(a), str(b), "--paper", "--out", str(tmp_path / "r")]) == 0
     text = (tmp_path / "r" / "report.md").read_text()
-    assert "| corner-pull |" in text and "| other |" in text and "RGB2RGB (paper) (reported)" in text
+    assert "| oracle |" in text and "| other |" in text and "RGB2RGB (paper) (reported)" in text
+    assert text.count("| do nothing (initial NC) |") == 6  # a reference row in every table
     assert (tmp_path / "r" / "report.png").exists()
-    assert markdown_table([corner_result], "tier 2").count("\n") == 2
+    tier2 = markdown_table([oracle_result], "tier 2")
+    assert tier2.count("\n") == 3 and "| do nothing (initial NC) | 1 |" in tier2
