@@ -52,8 +52,13 @@ def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,
              generator: torch.Generator | None = None, device: torch.device | str = "cpu",
-             trace: list | None = None) -> torch.Tensor:
-    """Optimise an action sequence (H, 4); `trace`, if given, receives (samples, elite indices) per iteration."""
+             trace: list | None = None,
+             later_masks: Callable[[torch.Tensor], list[torch.Tensor]] | None = None) -> torch.Tensor:
+    """Optimise an action sequence (H, 4); `trace`, if given, receives (samples, elite indices) per iteration.
+
+    With horizon > 1, `later_masks(mean_plan)` may give the masks of steps 2..H (e.g. decoded by a
+    model along the current mean plan, once per iteration); samples whose later picks leave them are
+    dropped like first picks off `mask`."""
     c = config
     mean = torch.zeros(c.horizon, 4, device=device)
     std = torch.full((c.horizon, 4), c.init_std, device=device)
@@ -63,7 +68,11 @@ def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, m
         noise = torch.randn(c.population, c.horizon, 4, generator=generator, device="cpu").to(device)
         samples = (mean + std * noise).clamp(-1, 1)
         if restrict:
-            samples = samples[on_mask(samples[:, 0, :2], mask.to(device))]
+            keep = on_mask(samples[:, 0, :2], mask.to(device))
+            if later_masks is not None and c.horizon > 1:
+                for k, later in enumerate(later_masks(mean), start=1):
+                    keep &= on_mask(samples[:, k, :2], later.to(device))
+            samples = samples[keep]
             if len(samples) == 0:
                 continue
         values = score(samples).float()

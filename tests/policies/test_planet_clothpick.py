@@ -223,3 +223,26 @@ def test_time_budget_stops_and_saves(dataset, tmp_path):
     train(cfg, progress=False)
     step = json.loads((tmp_path / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())
     assert step["step"] == 1
+
+
+def test_later_picks_stay_on_the_masks_given_for_later_steps():
+    mask = torch.ones(64, 64, dtype=torch.bool)
+    later = torch.zeros(64, 64, dtype=torch.bool)
+    later[:32, :32] = True  # step 2 may only pick in the top-left quarter
+
+    def score(a):
+        return -((a[:, 1, :2] - torch.tensor([0.8, 0.8])) ** 2).sum(-1)  # wants step 2's pick bottom-right
+
+    trace: list = []
+    plan = cem_plan(score, CEMConfig(population=300, iterations=10, horizon=2), mask,
+                    torch.Generator().manual_seed(0), trace=trace, later_masks=lambda mean: [later])
+    for samples, _ in trace:
+        assert on_mask(samples[:, 1, :2], later).all()
+    assert plan.shape == (2, 4) and (plan[1, :2] < 0.05).all()
+
+
+def test_horizon_two_with_a_decoded_mask_plans(env):
+    policy = _policy(horizon=2, outputs="rgb+mask").eval()
+    obs, _ = env.reset(seed=0)
+    action = policy.select_action(observation_to_lerobot(obs))
+    assert action.shape == (1, 4) and bool(on_mask(action[:, :2], torch.from_numpy(obs["mask"]))[0])

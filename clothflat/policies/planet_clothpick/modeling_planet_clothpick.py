@@ -147,8 +147,10 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
             else contextlib.nullcontext()
         self.last_plan_trace = []
+        later = self._later_masks(state) if c.horizon > 1 and "mask" in self.model.decoders and mask is not None \
+            else None
         with autocast:
-            plan = cem_plan(self.scorer(state), cem, mask, self._planner_rng, device, self.last_plan_trace)
+            plan = cem_plan(self.scorer(state), cem, mask, self._planner_rng, device, self.last_plan_trace, later)
         action = plan[:1].float()
         self._belief, self._last_action = state, action
         return action
@@ -180,6 +182,16 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             return p_mispick * PENALTY + (1 - p_mispick) * moved
 
         return reward
+
+    def _later_masks(self, state: RSSMState):
+        """Masks of plan steps 2..H, decoded from the prior rolled along a plan's actions (all but the last)."""
+        def masks(plan: Tensor) -> list[Tensor]:
+            rolled = self.model.transition.imagine(state.h, state.z, plan[None, :-1].float(), sample=False)
+            decoded = self.model.decode(rolled)["mask"]  # (1, H-1, 1, H_img, W_img), model scale
+            steps = [decoded[0, k, 0] > 0.0 for k in range(decoded.shape[1])]
+            return [m if m.any() else torch.ones_like(m) for m in steps]  # an empty decoded mask restricts nothing
+
+        return masks
 
     def _plan_mask(self, batch: dict[str, Tensor], state: RSSMState) -> Tensor | None:
         source = self.config.mask_source
