@@ -104,7 +104,8 @@ def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None)
     version = normalise_version(version)
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"output folder {out} is not empty")
-    staging = Path(tempfile.mkdtemp(prefix=".pull-", dir=out.parent if out.parent.exists() else None))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".pull-", dir=out.parent))  # same filesystem: the final move is a rename
     try:
         if remote is None:
             manifest = _hub_pull(repo_id, version, staging)
@@ -116,7 +117,6 @@ def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None)
                 raise FileNotFoundError(f"{repo_id} {version} is not published at {remote}")
             mirror.download(prefix, manifest, staging)
         verify_manifest(staging, manifest)
-        out.parent.mkdir(parents=True, exist_ok=True)
         if out.exists():
             out.rmdir()
         os.replace(staging, out)
