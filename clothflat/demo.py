@@ -12,7 +12,6 @@ from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import Recipe, load_recipe
 from clothflat.eval.evaluate import evaluate, write_result
 from clothflat.eval.report import markdown_table, plot_results
-from clothflat.eval.runner import NO_OP
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
 
@@ -46,7 +45,7 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     episodes = per_tier * 5
     candidates = [("ClothMaskPick-MPC", str(checkpoint), {"mask_source": "env"}),
                   ("MPC-CEM", str(checkpoint), {"mask_source": "none"}),
-                  *((name, name, {}) for name in BASELINES), ("no-op (initial NC)", NO_OP, {})]
+                  *((name, name, {}) for name in BASELINES)]  # every table adds the do-nothing row itself
     results = []
     for label, policy, overrides in candidates:
         folder = out / "eval" / label.split(" ")[0]
