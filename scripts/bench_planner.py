@@ -18,7 +18,7 @@ from table import print_table
 
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv
-from clothflat.planning import CEMConfig, cem_plan, on_mask
+from clothflat.planning import CEMConfig, on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 
 
