@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv, load_states
@@ -86,7 +87,7 @@ def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: i
     try:
         shared = make_actor(spec, seed, device, **overrides) if Path(spec).exists() else None
         results = []
-        for i in indices:
+        for i in tqdm(indices, desc=f"eval {Path(spec).name}", unit="episode", leave=False):
             actor = shared if shared is not None else make_actor(spec, seed + i, device, **overrides)
             results.append({"bank_index": i, "instance": int(bank.instance[i]), "tier": int(bank.tier[i]),
                             **rollout(env, actor, bank[i], steps)})

@@ -26,8 +26,9 @@ class CEMConfig:
     init_std: float = 1.0
     returns: str = "mean"  # "mean": the final mean; "best": the best sample seen
     mask_pick: bool = True  # ClothMaskPick restriction (False: plain MPC-CEM)
-    stop_std: float = 1e-3  # stop early once every std is below this (the distribution has collapsed);
-    # later iterations would only resample the same point. 0 always runs all iterations.
+    stop_std: float = 1e-3  # stop early once every std is below this (the distribution has collapsed)
+    # or the elites' scores all tie (bf16 cannot resolve them); later iterations would only resample
+    # the same point. 0 always runs all iterations.
 
     def __post_init__(self):
         if self.returns not in ("mean", "best"):
@@ -85,8 +86,8 @@ def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, m
             best_score, best = float(values[top[0]]), last_best
         if trace is not None:
             trace.append((samples.cpu(), top.cpu()))
-        if c.stop_std > 0 and float(std.max()) < c.stop_std:
-            break
+        if c.stop_std > 0 and (float(std.max()) < c.stop_std or bool(values[top[0]] == values[top[-1]])):
+            break  # collapsed, or the scorer can no longer tell the elites apart (ties, e.g. in bf16)
     if c.returns == "best":
         return best
     mean = mean.clamp(-1, 1)

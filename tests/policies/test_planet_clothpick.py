@@ -65,6 +65,21 @@ def test_cem_finds_the_optimum_of_an_analytic_score():
     assert torch.allclose(plan[0, 2:], target[2:], atol=0.05)
 
 
+def test_cem_stops_once_a_coarse_score_ties_all_elites():
+    target = torch.tensor([0.3, -0.5, 0.7, 0.1])
+
+    def coarse(a):  # like a bf16 score: nearby actions get exactly the same value
+        return torch.round(-((a[:, 0] - target) ** 2).sum(-1) * 50) / 50
+
+    config = CEMConfig(population=400, iterations=60, mask_pick=False)
+    trace: list = []
+    plan = cem_plan(coarse, config, generator=torch.Generator().manual_seed(0), trace=trace)
+    assert len(trace) < 30  # stopped on the tie, long before the 60 iterations
+    assert ((plan[0] - target) ** 2).sum() < 0.02 * 2  # within about one quantum of the optimum
+    elite_values = coarse(trace[-1][0][trace[-1][1]])
+    assert elite_values.max() == elite_values.min()
+
+
 def test_fast_horizon_one_scorer_matches_the_plain_rollout(env):
     policy = _policy(head="nc").eval()
     obs, _ = env.reset(seed=1)
