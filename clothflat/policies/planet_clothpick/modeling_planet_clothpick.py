@@ -133,14 +133,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = self.config
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
-        images = to_model_images(batch_images(batch, c.input_keys))
-        embed = self.model.encode(images)[:, 0]
-        t = self.model.transition
-        if c.belief == "filter" and self._belief is not None:
-            h = t.step_belief(self._belief.h, self._belief.z, self._last_action.to(device))
-        else:
-            h, _ = t.initial(embed.shape[0], device)
-        state = t.posterior(h, embed, sample=False)
+        state = self.belief(batch, filtered=c.belief == "filter")
         mask = self._plan_mask(batch, state)
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
                         mask_pick=mask is not None, stop_std=c.planner_stop_std)
@@ -156,6 +149,19 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         return action
 
     # --- planning helpers -----------------------------------------------------------------------
+    @torch.no_grad()
+    def belief(self, batch: dict[str, Tensor], filtered: bool = False) -> RSSMState:
+        """The posterior state of an observation batch (on the model's device): from a zero belief, or,
+        with `filtered`, from the previous belief and action when there is one."""
+        images = to_model_images(batch_images(batch, self.config.input_keys))
+        embed = self.model.encode(images)[:, 0]
+        t = self.model.transition
+        if filtered and self._belief is not None:
+            h = t.step_belief(self._belief.h, self._belief.z, self._last_action.to(embed.device))
+        else:
+            h, _ = t.initial(embed.shape[0], embed.device)
+        return t.posterior(h, embed, sample=False)
+
     def scorer(self, state: RSSMState):
         """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1)."""
         reward_of = self._reward_function(state)

@@ -1,0 +1,100 @@
+"""Can a trained model rank the actions available in one state? The planner's real question.
+
+For eval-bank states of the given tiers, draws candidate pick-and-places (mask-random and small-drag
+ones in turn, so picks lie on the cloth, and the oracle's action), simulates every candidate from the same
+state for its true paper reward and NC change, and compares the model's one-step predictions (reset
+belief): the planner's score against the true reward, and the head's output (next NC, or the reward)
+against the true NC change, by Spearman correlation within each state, and the true reward and NC change
+of the model's favourite against the mean and the best candidate. Prints one row per checkpoint.
+
+    python scripts/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from clothflat.data.lerobot_io import observation_to_lerobot  # noqa: E402
+from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.eval.runner import make_actor  # noqa: E402
+from clothflat.experts import make_policy  # noqa: E402
+from table import print_table  # noqa: E402  (scripts/table.py)
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    return np.argsort(np.argsort(x, kind="stable"), kind="stable").astype(float)
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    ra, rb = ranks(a), ranks(b)
+    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else 0.0
+
+
+def simulate(env: ClothFlattenEnv, state: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True paper reward and NC change of each candidate, each from `state`."""
+    rewards, changes = [], []
+    for action in candidates:
+        _, info = env.reset(options={"state": state})
+        _, reward, _, _, after = env.step(action)
+        rewards.append(reward), changes.append(after["nc"] - info["nc"])
+    return np.array(rewards), np.array(changes)
+
+
+@torch.no_grad()
+def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The planner's score and the head's first output (next NC or reward) for each candidate."""
+    state = policy.belief(observation_to_lerobot(obs))
+    actions = torch.as_tensor(candidates, dtype=torch.float32)
+    t, n = policy.model.transition, len(actions)
+    prior = t.prior(t.step_belief(state.h.expand(n, -1), state.z.expand(n, -1), actions), sample=False)
+    head = policy.model.head(prior.features())[:, 0]
+    return policy.scorer(state)(actions[:, None]).numpy(), head.numpy()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--tiers", type=int, nargs="+", default=[2, 3, 4])
+    parser.add_argument("--per-tier", type=int, default=4)
+    parser.add_argument("--candidates", type=int, default=31, help="mask-random candidates (plus the oracle's)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    bank, env = load_states("eval"), ClothFlattenEnv()
+    states = [int(i) for t in args.tiers for i in np.flatnonzero(bank.tier == t)[: args.per_tier]]
+    actors = [make_actor(path, args.seed) for path in args.checkpoints]
+    rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": []} for path in args.checkpoints}
+    reference = {"mean": [], "best": [], "oracle": []}
+    for k, index in enumerate(tqdm(states, desc="states", unit="state")):
+        obs, info = env.reset(options={"state": bank[index]})
+        samplers = [make_policy(name, seed=args.seed + k) for name in ("mask-random", "small-drag")]
+        candidates = [samplers[j % 2](obs, info) for j in range(args.candidates)]
+        candidates.append(make_policy("oracle", seed=args.seed)(obs, info))
+        candidates = np.clip(np.array(candidates, dtype=np.float64), -1, 1)
+        reward, change = simulate(env, bank[index], candidates)
+        for name, value in (("mean", (reward.mean(), change.mean())), ("best", (reward.max(), change.max())),
+                            ("oracle", (reward[-1], change[-1]))):
+            reference[name].append(value)
+        for path, actor in zip(args.checkpoints, actors):
+            score, head = predict(actor.policy, obs, candidates)
+            favourite = int(np.argmax(score))
+            row = rows[path]
+            row["rho_reward"].append(spearman(score, reward)), row["rho_change"].append(spearman(head, change))
+            row["reward"].append(reward[favourite]), row["change"].append(change[favourite])
+    print(f"{len(states)} states (tiers {args.tiers}), {args.candidates} candidates + the oracle's each")
+    table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
+              f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
+    table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
+               f"{np.mean(r['change']):+.3f}") for p, r in rows.items()]
+    print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
+                 "true ΔNC of pick"], table)
+
+
+if __name__ == "__main__":
+    main()
