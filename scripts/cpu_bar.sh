@@ -25,9 +25,9 @@ for head in reward nc; do  # the diagnostic at every checkpoint: a learning curv
 done
 
 results="$out/cpu-bar"
-evaluate() {  # label policy [planner override]
+evaluate() {  # label policy ["KEY=VALUE ..." planner overrides]
   local label="$1" policy="$2" extra=()
-  [ -n "${3:-}" ] && extra=(--planner "$3")
+  [ -n "${3:-}" ] && read -ra extra <<< "--planner $3"
   [ -f "$results/$label/result.json" ] && return 0
   clothflat eval --policy "$policy" --label "$label" --steps 20 --out "$results/$label" "${extra[@]}" \
     > "$results/$label.log" 2>&1 || echo "evaluation $label failed: see $results/$label.log"
@@ -38,8 +38,8 @@ jobs_list=(
   "CMP-nc-reset|$out/cpu-small-nc/checkpoints/last|belief=reset"
   "CMP-reward-filter|$out/cpu-small-reward/checkpoints/last|belief=filter"
   "CMP-nc-filter|$out/cpu-small-nc/checkpoints/last|belief=filter"
-  "MPC-CEM-reward|$out/cpu-small-reward/checkpoints/last|mask_source=none"
-  "MPC-CEM-nc|$out/cpu-small-nc/checkpoints/last|mask_source=none"
+  "MPC-CEM-reward|$out/cpu-small-reward/checkpoints/last|mask_source=none belief=reset"
+  "MPC-CEM-nc|$out/cpu-small-nc/checkpoints/last|mask_source=none belief=reset"
   "random|random|" "mask-random|mask-random|" "oracle|oracle|"
 )  # every table also carries the do-nothing row (the initial NC)
 for spec in "${jobs_list[@]}"; do  # two evaluations at a time

@@ -202,8 +202,12 @@ def test_diagnostics_compare_against_the_no_change_predictor(dataset, head):
 
     from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
 
-    policy = _policy(head=head, outputs="rgb+mask")
+    policy = _policy(head=head, outputs="rgb+mask", belief="reset")
     d = diagnose(policy, dataset, split="train")
+    policy.config.belief = "filter"
+    filtered = diagnose(policy, dataset, split="train")
+    assert filtered["belief"] == "filter" and filtered["change_mse"] != d["change_mse"]  # other beliefs, same data
+    assert filtered["change_mse_no_change"] == d["change_mse_no_change"]
     assert d["episodes"] == 4 and np.isfinite(d["change_mse"]) and 0 <= d["sign_accuracy"] <= 1
     assert d["rgb_posterior_mse"] > 0 and d["mask_prior_mse"] > 0
     table = pq.read_table(next((dataset / "data").rglob("*.parquet")),

@@ -29,8 +29,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     learning puts the reward loss on prior states too.
     Training: `sequence_length` frames per window; augmentation by random 90° rotations and vertical
     flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
-    Acting: `belief` "reset" re-encodes each observation from a zero belief (the authors' code), "filter"
-    carries the belief across steps; CEM with `population` x `iterations`, `elite_fraction`,
+    Acting: `belief` "filter" carries the belief across steps (the default: it flattened better on CPU),
+    "reset" re-encodes each observation from a zero belief (the authors' code); CEM with `population` x `iterations`, `elite_fraction`,
     `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std` (stop once the sampling
     distribution has collapsed below this std; 0 runs every iteration); `mask_source` "env" (ClothMaskPick-MPC with the
     observed mask), "model" (the decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32
@@ -72,7 +72,7 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     optimizer_eps: float = 1e-4
     grad_clip_norm: float = 1000.0
     # Acting
-    belief: str = "reset"
+    belief: str = "filter"
     population: int = 5000
     iterations: int = 100
     elite_fraction: float = 0.1

@@ -1,7 +1,8 @@
 """Model diagnostics on held-out episodes: can the model rank actions at all?
 
 Reports the posterior and one-step prior reconstruction error per decoded key, and, for the one-step
-prediction the planner uses (belief reset, posterior of frame t, prior after a_t), the error of the
+prediction the planner uses (posterior of frame t from a reset or a filtered belief, as the policy's
+`belief` says, and the prior after a_t), the error of the
 predicted coverage change against the no-change predictor and the sign accuracy of that change on
 steps the paper's reward does not penalise or reward with a constant.
 """
@@ -16,8 +17,11 @@ import torch
 
 from clothflat.data.cache import build_cache
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
+from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import to_model_images
 from clothflat.training.train import to_lerobot_batch
+
+FIELDS = ("h", "z", "mean", "std")
 
 
 def held_out_episodes(root: Path, split: str) -> np.ndarray | None:
@@ -46,19 +50,23 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
     valid = ~batch["action_is_pad"]
     actions, nc, reward = batch["action"], batch["observation.nc"], batch["next.reward"]
     post, prior = model.transition.observe(model.encode(images), actions, sample=False)
-    out: dict = {"episodes": int(len(episodes)), "split": split}
+    out: dict = {"episodes": int(len(episodes)), "split": split, "belief": policy.config.belief}
     post_images, prior_images = model.decode(post), model.decode(prior)
     for key in model.outputs:
         err_post = ((post_images[key] - images[key]) ** 2).mean(dim=(-3, -2, -1))
         err_prior = ((prior_images[key] - images[key]) ** 2).mean(dim=(-3, -2, -1))
         out[f"{key}_posterior_mse"] = float(err_post[valid].mean())
         out[f"{key}_prior_mse"] = float(err_prior[:, 1:][valid[:, 1:]].mean())
-    # the planner's one-step prediction from a reset belief
-    flat = model.encode(images).flatten(0, 1)
-    h0, _ = model.transition.initial(len(flat), flat.device)
-    now = model.transition.posterior(h0, flat, sample=False)
-    a = actions.flatten(0, 1)
-    nxt = model.transition.prior(model.transition.step_belief(now.h, now.z, a), sample=False)
+    # the planner's one-step prediction: the posterior of frame t and the prior after a_t
+    if policy.config.belief == "filter":  # the belief carried along the episode, as observe() does
+        now = RSSMState(*(getattr(post, f).flatten(0, 1) for f in FIELDS))
+        nxt = RSSMState(*(torch.cat([getattr(prior, f)[:, 1:], getattr(prior, f)[:, -1:]], 1).flatten(0, 1)
+                          for f in FIELDS))  # prior of t+1 at index t (the last index is never a step)
+    else:  # reset: each frame encoded from a zero belief
+        flat = model.encode(images).flatten(0, 1)
+        h0, _ = model.transition.initial(len(flat), flat.device)
+        now = model.transition.posterior(h0, flat, sample=False)
+        nxt = model.transition.prior(model.transition.step_belief(now.h, now.z, actions.flatten(0, 1)), sample=False)
     head_next = model.head(nxt.features())
     true_change = (nc[:, 1:] - nc[:, :-1]).flatten()
     step = (valid[:, 1:] & valid[:, :-1]).flatten()
@@ -85,7 +93,8 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
 
 def format_diagnosis(d: dict) -> str:
     """Readable lines of a diagnosis."""
-    lines = [f"{d['episodes']} held-out episodes ({d['split']} split), {d['non_penalty_steps']} non-penalty steps"]
+    lines = [f"{d['episodes']} held-out episodes ({d['split']} split), {d['non_penalty_steps']} non-penalty steps, "
+             f"belief {d['belief']}"]
     lines += [f"  {k:<28s} {v:.5f}" for k, v in d.items() if k.endswith(("_mse", "_mse_no_change"))]
     lines.append(f"  sign accuracy of ΔNC          {d['sign_accuracy']:.3f}")
     lines.append(f"  correlation with ΔNC          {d['correlation']:.3f}")
