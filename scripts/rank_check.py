@@ -52,9 +52,10 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     """The planner's score and the head's first output (next NC or reward) for each candidate."""
     state = policy.belief(observation_to_lerobot(obs))
     actions = torch.as_tensor(candidates, dtype=torch.float32)
-    t, n = policy.model.transition, len(actions)
-    prior = t.prior(t.step_belief(state.h.expand(n, -1), state.z.expand(n, -1), actions), sample=False)
-    head = policy.model.head(prior.features())[:, 0]
+    n = len(actions)
+    rolled = policy.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), actions[:, None],
+                                             sample=False)
+    head = policy.model.head(rolled.features())[:, 0, 0]
     return policy.scorer(state)(actions[:, None]).numpy(), head.numpy()
 
 

@@ -30,11 +30,11 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     Training: `sequence_length` frames per window; augmentation by random 90° rotations and vertical
     flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
     Acting: `belief` "filter" carries the belief across steps (the default: it flattened better on CPU),
-    "reset" re-encodes each observation from a zero belief (the authors' code); CEM with `population` x `iterations`, `elite_fraction`,
-    `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std` (stop once the sampling
-    distribution has collapsed below this std; 0 runs every iteration); `mask_source` "env" (ClothMaskPick-MPC with the
-    observed mask), "model" (the decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32
-    or bf16 (autocast).
+    "reset" re-encodes each observation from a zero belief (the authors' code); CEM with `population` x
+    `iterations`, `elite_fraction`, `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std`
+    (stop once the sampling distribution has collapsed below this std or the elites' scores tie; 0 runs
+    every iteration); `mask_source` "env" (ClothMaskPick-MPC with the observed mask), "model" (the
+    decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32 or bf16 (autocast).
     """
 
     n_obs_steps: int = 1

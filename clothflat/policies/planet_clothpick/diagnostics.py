@@ -17,11 +17,8 @@ import torch
 
 from clothflat.data.cache import build_cache
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
-from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import to_model_images
 from clothflat.training.train import to_lerobot_batch
-
-FIELDS = ("h", "z", "mean", "std")
 
 
 def held_out_episodes(root: Path, split: str) -> np.ndarray | None:
@@ -49,7 +46,8 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
     images = to_model_images(batch_images(batch, keys))
     valid = ~batch["action_is_pad"]
     actions, nc, reward = batch["action"], batch["observation.nc"], batch["next.reward"]
-    post, prior = model.transition.observe(model.encode(images), actions, sample=False)
+    embeds = model.encode(images)
+    post, prior = model.transition.observe(embeds, actions, sample=False)
     out: dict = {"episodes": int(len(episodes)), "split": split, "belief": policy.config.belief}
     post_images, prior_images = model.decode(post), model.decode(prior)
     for key in model.outputs:
@@ -57,17 +55,18 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
         err_prior = ((prior_images[key] - images[key]) ** 2).mean(dim=(-3, -2, -1))
         out[f"{key}_posterior_mse"] = float(err_post[valid].mean())
         out[f"{key}_prior_mse"] = float(err_prior[:, 1:][valid[:, 1:]].mean())
-    # the planner's one-step prediction: the posterior of frame t and the prior after a_t
+    # the planner's one-step prediction: features of the posterior of frame t and of the prior after a_t
     if policy.config.belief == "filter":  # the belief carried along the episode, as observe() does
-        now = RSSMState(*(getattr(post, f).flatten(0, 1) for f in FIELDS))
-        nxt = RSSMState(*(torch.cat([getattr(prior, f)[:, 1:], getattr(prior, f)[:, -1:]], 1).flatten(0, 1)
-                          for f in FIELDS))  # prior of t+1 at index t (the last index is never a step)
+        now = post.features().flatten(0, 1)
+        nxt = prior.features().roll(-1, dims=1).flatten(0, 1)  # prior of t+1 at index t (the last is never a step)
     else:  # reset: each frame encoded from a zero belief
-        flat = model.encode(images).flatten(0, 1)
+        flat = embeds.flatten(0, 1)
         h0, _ = model.transition.initial(len(flat), flat.device)
-        now = model.transition.posterior(h0, flat, sample=False)
-        nxt = model.transition.prior(model.transition.step_belief(now.h, now.z, actions.flatten(0, 1)), sample=False)
-    head_next = model.head(nxt.features())
+        state = model.transition.posterior(h0, flat, sample=False)
+        now = state.features()
+        nxt = model.transition.prior(model.transition.step_belief(state.h, state.z, actions.flatten(0, 1)),
+                                     sample=False).features()
+    head_next = model.head(nxt)
     true_change = (nc[:, 1:] - nc[:, :-1]).flatten()
     step = (valid[:, 1:] & valid[:, :-1]).flatten()
     plain = step & (reward[:, :-1].flatten().abs() < 0.5 - 1e-6)  # reward = ΔNC on these steps
@@ -76,7 +75,7 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
         out["reward_mse"] = float(((predicted - reward[:, :-1].flatten()) ** 2)[step].mean())
         out["reward_mse_no_change"] = float(((reward[:, :-1].flatten() - 0.0) ** 2)[step].mean())
     else:
-        head_now = model.head(now.features())
+        head_now = model.head(now)
         predicted = (head_next[:, 0] - head_now[:, 0]).view(actions.shape[:2])[:, :-1].flatten()
         nc_pred = head_next[:, 0].view(actions.shape[:2])[:, :-1].flatten()
         out["nc_mse"] = float(((nc_pred - nc[:, 1:].flatten()) ** 2)[step].mean())
