@@ -149,7 +149,7 @@ def _diagnose(args: argparse.Namespace) -> None:
     from clothflat.eval.runner import make_actor
     from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
 
-    actor = make_actor(args.checkpoint, seed=0)
+    actor = make_actor(args.checkpoint, seed=0, **({"belief": args.belief} if args.belief else {}))
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
     print(format_diagnosis(result))
     if args.out:
@@ -247,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     diag.add_argument("--dataset", required=True)
     diag.add_argument("--split", default="test")
     diag.add_argument("--episodes", type=int, default=100)
+    diag.add_argument("--belief", choices=("reset", "filter"), help="override the checkpoint's belief mode")
     diag.add_argument("--out", help="also write the figures as JSON")
     diag.set_defaults(func=_diagnose)
 

@@ -22,7 +22,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     bank = load_states(states)
     indices = select_states(bank, episodes)
     chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
-    args = [(policy, chunk, states, steps, seed, device, overrides) for chunk in chunks]
+    args = [(policy, chunk, states, steps, seed, device, overrides, label) for chunk in chunks]
     if backend == "ray":
         import ray
 

@@ -80,14 +80,14 @@ def select_states(bank, episodes: int | None) -> list[int]:
 
 
 def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: int, device: str,
-                 overrides: dict) -> list[dict]:
-    """Worker: one env and one actor for a list of bank indices."""
+                 overrides: dict, label: str | None = None) -> list[dict]:
+    """Worker: one env and one actor for a list of bank indices; `label` names its progress bar."""
     bank = load_states(states)
     env = ClothFlattenEnv()
     try:
         shared = make_actor(spec, seed, device, **overrides) if Path(spec).exists() else None
         results = []
-        for i in tqdm(indices, desc=f"eval {Path(spec).name}", unit="episode", leave=False):
+        for i in tqdm(indices, desc=f"eval {label or Path(spec).name}", unit="episode", leave=False):
             actor = shared if shared is not None else make_actor(spec, seed + i, device, **overrides)
             results.append({"bank_index": i, "instance": int(bank.instance[i]), "tier": int(bank.tier[i]),
                             **rollout(env, actor, bank[i], steps)})

@@ -222,6 +222,25 @@ def test_diagnostics_compare_against_the_no_change_predictor(dataset, head):
     assert "beats the no-change predictor" in format_diagnosis(d)
 
 
+def test_diagnose_command_overrides_the_belief_of_a_checkpoint(dataset, tmp_path):
+    from clothflat.cli import main
+
+    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
+                             "--batch_size=2", "--policy.device=cpu", "--policy.outputs=rgb+mask",
+                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
+    train(cfg, progress=False)
+    ckpt = str(tmp_path / "run" / "checkpoints" / "last")
+    figures = {}
+    for belief in ("reset", "filter"):
+        main(["diagnose", ckpt, "--dataset", str(dataset), "--split", "train", "--episodes", "2",
+              "--belief", belief, "--out", str(tmp_path / f"{belief}.json")])
+        figures[belief] = json.loads((tmp_path / f"{belief}.json").read_text())
+        assert figures[belief]["belief"] == belief and figures[belief]["episodes"] == 2
+    assert figures["reset"]["change_mse"] != figures["filter"]["change_mse"]
+    with pytest.raises(SystemExit):
+        main(["diagnose", ckpt, "--dataset", str(dataset), "--belief", "sometimes"])
+
+
 def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp_path):
     cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
                              "--batch_size=2", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in TINY.items())])
