@@ -82,7 +82,8 @@ def plot_results(results: list[dict], path: Path) -> Path:
 
     groups = sorted({e["tier"] for r in results for e in r["episodes"]})
     fig, axes = plt.subplots(2, len(groups) + 1, figsize=(3.2 * (len(groups) + 1), 5.5), squeeze=False)
-    colours = plt.get_cmap("tab20").colors  # distinct lines for up to 20 results (tab10 repeats after 10)
+    tab20 = plt.get_cmap("tab20").colors  # (dark, light) pairs: the 10 dark hues first, then the light ones
+    colours = tab20[::2] + tab20[1::2]  # distinct lines for up to 20 results (tab10 repeats after 10)
     for col, tier in enumerate([*groups, None]):
         for i, r in enumerate(results):
             eps = [e for e in r["episodes"] if tier is None or e["tier"] == tier]
@@ -90,7 +91,7 @@ def plot_results(results: list[dict], path: Path) -> Path:
                 continue
             for row, key in enumerate(("nc", "ni")):
                 axes[row, col].plot(np.mean([e[key] for e in eps], axis=0), label=r["label"],
-                                    color=colours[2 * i % 20 + (2 * i // 20) % 2])
+                                    color=colours[i % 20])
         axes[0, col].set_title("all tiers" if tier is None else f"tier {tier}")
         axes[1, col].set_xlabel("step")
         for row in range(2):

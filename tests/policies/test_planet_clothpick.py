@@ -19,6 +19,17 @@ TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_l
             iterations=6, overshooting_warmup=1)
 
 
+def _tiny_flags(dataset, *flags) -> list[str]:
+    """`clothflat train` flags for the TINY model on `dataset` on the CPU, plus `flags`."""
+    return [f"--dataset.root={dataset}", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in TINY.items()), *flags]
+
+
+def _train_tiny(dataset, out, *flags):
+    """Train the TINY model into `out` and return its last checkpoint folder."""
+    train(parse_train_flags(_tiny_flags(dataset, f"--output_dir={out}", *flags)), progress=False)
+    return out / "checkpoints" / "last"
+
+
 def _policy(**overrides):
     torch.manual_seed(0)
     return PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", **{**TINY, **overrides}))
@@ -133,10 +144,7 @@ def test_save_and_load_give_identical_actions(env, tmp_path):
 
 
 def test_loss_falls_on_a_tiny_dataset(dataset, tmp_path):
-    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=40",
-                             "--batch_size=8", "--log_freq=10", "--save_freq=40", "--policy.device=cpu",
-                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
-    train(cfg, progress=False)
+    _train_tiny(dataset, tmp_path / "run", "--steps=40", "--batch_size=8", "--log_freq=10", "--save_freq=40")
     log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
     assert log[-1]["observation"] < 0.7 * log[0]["observation"]
     assert all(np.isfinite(r["loss"]) for r in log)
@@ -145,8 +153,7 @@ def test_loss_falls_on_a_tiny_dataset(dataset, tmp_path):
 
 
 def test_resumed_training_matches_an_uninterrupted_run(dataset, tmp_path):
-    common = [f"--dataset.root={dataset}", "--batch_size=4", "--log_freq=1", "--save_freq=2", "--policy.device=cpu",
-              *(f"--policy.{k}={v}" for k, v in TINY.items())]
+    common = _tiny_flags(dataset, "--batch_size=4", "--log_freq=1", "--save_freq=2")
     train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'a'}"]), progress=False)
     train(parse_train_flags([*common, "--steps=2", f"--output_dir={tmp_path / 'b'}"]), progress=False)
     train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'b'}", "--resume=true"]), progress=False)
@@ -225,11 +232,7 @@ def test_diagnostics_compare_against_the_no_change_predictor(dataset, head):
 def test_diagnose_command_overrides_the_belief_of_a_checkpoint(dataset, tmp_path):
     from clothflat.cli import main
 
-    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
-                             "--batch_size=2", "--policy.device=cpu", "--policy.outputs=rgb+mask",
-                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
-    train(cfg, progress=False)
-    ckpt = str(tmp_path / "run" / "checkpoints" / "last")
+    ckpt = str(_train_tiny(dataset, tmp_path / "run", "--steps=2", "--batch_size=2", "--policy.outputs=rgb+mask"))
     figures = {}
     for belief in ("reset", "filter"):
         main(["diagnose", ckpt, "--dataset", str(dataset), "--split", "train", "--episodes", "2",
@@ -242,11 +245,8 @@ def test_diagnose_command_overrides_the_belief_of_a_checkpoint(dataset, tmp_path
 
 
 def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp_path):
-    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
-                             "--batch_size=2", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in TINY.items())])
-    train(cfg, progress=False)
-    cmd = [os.path.join(os.path.dirname(sys.executable), "lerobot-eval"),
-           f"--policy.path={tmp_path / 'run' / 'checkpoints' / 'last' / 'pretrained_model'}",
+    ckpt = _train_tiny(dataset, tmp_path / "run", "--steps=2", "--batch_size=2")
+    cmd = [os.path.join(os.path.dirname(sys.executable), "lerobot-eval"), f"--policy.path={ckpt / 'pretrained_model'}",
            "--env.type=clothflat", "--env.discover_packages_path=clothflat.lerobot_plugins", "--env.episode_length=2",
            "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}"]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "HF_HUB_OFFLINE": "1"})
@@ -255,11 +255,8 @@ def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp
 
 
 def test_time_budget_stops_and_saves(dataset, tmp_path):
-    cfg = parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path}", "--steps=50", "--batch_size=2",
-                             "--policy.device=cpu", "--time_budget_s=0.001",
-                             *(f"--policy.{k}={v}" for k, v in TINY.items())])
-    train(cfg, progress=False)
-    step = json.loads((tmp_path / "checkpoints" / "last" / "training_state" / "training_step.json").read_text())
+    last = _train_tiny(dataset, tmp_path, "--steps=50", "--batch_size=2", "--time_budget_s=0.001")
+    step = json.loads((last / "training_state" / "training_step.json").read_text())
     assert step["step"] == 1
 
 
