@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import clothflat
+
 
 def _states_build(args: argparse.Namespace) -> None:
     from clothflat.env.states import DEFAULT_TIER_BINS, build_bank
@@ -159,6 +161,7 @@ def _diagnose(args: argparse.Namespace) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"clothflat {clothflat.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     states = sub.add_parser("states", help="initial-state banks").add_subparsers(dest="action", required=True)

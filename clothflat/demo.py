@@ -1,6 +1,7 @@
 """`clothflat demo`, the README's main job: the tiny dataset -> cpu-tiny training -> evaluation of
-ClothMaskPick-MPC, MPC-CEM and scripted baselines on a few eval states per tier -> a table, plots and a
-rerun recording. Each stage reuses its output when re-run."""
+ClothMaskPick-MPC (the model just trained and the shipped `pretrained:cpu-small`), MPC-CEM and scripted
+baselines on a few eval states per tier -> a table, plots and a rerun recording of the shipped model
+flattening. Each stage reuses its output when re-run."""
 
 from __future__ import annotations
 
@@ -14,9 +15,19 @@ from clothflat.eval.evaluate import evaluate, write_result
 from clothflat.eval.report import markdown_table, plot_results
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
+from clothflat.viewer.views import view_rollout
 
 BASELINES = ("oracle", "random", "mask-random")
 PRESET = Path(__file__).resolve().parents[1] / "policies" / "cpu-tiny.json"
+SHIPPED = "pretrained:cpu-small"
+SHIPPED_LABEL = "ClothMaskPick-MPC (pretrained:cpu-small)"
+
+
+def representative_episode(result: dict) -> int:
+    """The index of the tier 2-4 episode whose NC gain is the median of that group's (any episode if none)."""
+    candidates = [i for i, e in enumerate(result["episodes"]) if e["tier"] >= 2] or list(range(len(result["episodes"])))
+    gains = sorted(candidates, key=lambda i: result["episodes"][i]["nc"][-1] - result["episodes"][i]["nc"][0])
+    return gains[len(gains) // 2]
 
 
 def _stage(name: str, path: Path, done: bool) -> bool:
@@ -43,12 +54,14 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
         cfg.resume = checkpoint.exists()
         train(cfg)
     episodes = per_tier * 5
-    candidates = [("ClothMaskPick-MPC", str(checkpoint), {"mask_source": "env"}),
-                  ("MPC-CEM", str(checkpoint), {"mask_source": "none"}),
-                  *((name, name, {}) for name in BASELINES)]  # every table adds the do-nothing row itself
+    candidates = [(SHIPPED_LABEL, SHIPPED, {}, "shipped"),
+                  ("ClothMaskPick-MPC (cpu-tiny, just trained)", str(checkpoint), {"mask_source": "env"},
+                   "ClothMaskPick-MPC"),
+                  ("MPC-CEM (cpu-tiny)", str(checkpoint), {"mask_source": "none"}, "MPC-CEM"),
+                  *((name, name, {}, name) for name in BASELINES)]  # every table adds the do-nothing row itself
     results = []
-    for label, policy, overrides in candidates:
-        folder = out / "eval" / label.split(" ")[0]
+    for label, policy, overrides, name in candidates:
+        folder = out / "eval" / name
         path = folder / "result.json"
         if not _stage(f"eval {label}", folder, path.exists()):
             result = evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
@@ -59,10 +72,8 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     (out / "report.md").write_text(table + "\n")
     plot_results(results, out / "report.png")
     recording = out / "rollout.rrd"
-    from clothflat.viewer.views import view_rollout
-
-    view_rollout(out / "eval" / "ClothMaskPick-MPC" / "result.json", 0, recording)
+    view_rollout(out / "eval" / "shipped" / "result.json", representative_episode(results[0]), recording)
     print(markdown_table(results, "all"))
-    print(f"\n[demo] dataset {data}\n[demo] checkpoint {checkpoint}\n[demo] tables {out / 'report.md'}\n"
+    print(f"\n[demo] dataset {data}\n[demo] checkpoint {checkpoint} (and the shipped {SHIPPED})\n[demo] tables {out / 'report.md'}\n"
           f"[demo] plots {out / 'report.png'}\n[demo] rerun recording {recording} (open with: rerun {recording})")
     return results

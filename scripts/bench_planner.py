@@ -1,7 +1,8 @@
 """Benchmark ClothMaskPick-MPC planning per action: ours (horizon-1 fast path: action-independent work
 done once, only on-mask samples scored) against a straightforward batched implementation (every sample
 rolled through the full transition and reward head, off-mask samples then discarded), fp32 and bf16
-autocast, at the paper's model size and budget (5000 samples x 100 iterations).
+autocast, at the paper's model size and budget (5000 samples x 100 iterations), and ours with each
+conditioning lever (action-local features, Fourier features) and the stop rule.
 
     python scripts/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
 """
@@ -22,13 +23,24 @@ from clothflat.planning import CEMConfig, on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 
 
+# planner rows: the baseline, ours, and ours with each lever of the [learning] issue (config overrides)
+VARIANTS = {
+    "straightforward": {},
+    "ours, all iterations": {},
+    "ours, stop at collapse": {},
+    "ours + action_local": {"action_local": True},
+    "ours + action_fourier=4": {"action_fourier": 4},
+    "ours + stop rule (head nc)": {"head": "nc", "stop_gain": 0.005},
+}
+
+
 def straightforward_plan(policy, batch, config: CEMConfig, generator):
     """The baseline: re-encode, roll every sample through `imagine`, mask by -inf, refit on elites."""
     model = policy.model
     from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
     from clothflat.policies.planet_clothpick.world_model import to_model_images
 
-    embed = model.encode(to_model_images(batch_images(batch, ("rgb",))))[:, 0]
+    embed = model.encode(to_model_images(batch_images(batch, ("rgb",)))).embed[:, 0]
     h, _ = model.transition.initial(1, embed.device)
     state = model.transition.posterior(h, embed, sample=False)
     mask = batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
@@ -61,12 +73,12 @@ def main() -> None:
     for dtype in ("fp32", "bf16"):
         autocast = torch.autocast(torch.device(args.device).type, dtype=torch.bfloat16) if dtype == "bf16" \
             else contextlib.nullcontext()
-        for name in ("straightforward", "ours, all iterations", "ours, stop at collapse"):
-            stop = 1e-3 if name.endswith("collapse") else 0.0
+        for name, lever in VARIANTS.items():
+            stop = 0.0 if name.endswith("all iterations") or name == "straightforward" else 1e-3
             torch.manual_seed(0)  # the same weights for every row
             policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(
                 device=args.device, population=args.population, iterations=args.iterations, planner_dtype=dtype,
-                planner_stop_std=stop)).to(args.device).eval()
+                planner_stop_std=stop, **lever)).to(args.device).eval()
             times = []
             for _ in range(args.repeats):
                 policy.reset()

@@ -18,9 +18,9 @@ import torch
 
 from table import print_table
 
-from clothflat.data.cache import build_cache
+from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
-from clothflat.training.train import cache_batch, make_policy
+from clothflat.training.train import make_policy
 
 PRESETS = {
     "paper (50 x 50)": ({}, 50, 50),

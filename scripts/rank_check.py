@@ -50,13 +50,12 @@ def simulate(env: ClothFlattenEnv, state: dict, candidates: np.ndarray) -> tuple
 @torch.no_grad()
 def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The planner's score and the head's first output (next NC or reward) for each candidate."""
-    state = policy.belief(observation_to_lerobot(obs))
-    actions = torch.as_tensor(candidates, dtype=torch.float32)
-    n = len(actions)
-    rolled = policy.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), actions[:, None],
-                                             sample=False)
-    head = policy.model.head(rolled.features())[:, 0, 0]
-    return policy.scorer(state)(actions[:, None]).numpy(), head.numpy()
+    policy.reset()
+    encoded = policy.encode_observation(observation_to_lerobot(obs))
+    state = policy.posterior(encoded)
+    actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
+    scorer = policy.scorer(state, encoded)
+    return scorer(actions).numpy(), scorer.head(actions)[:, 0].numpy()
 
 
 def main() -> None:

@@ -2,22 +2,23 @@ import json
 
 import pytest
 
-from clothflat.demo import run_demo
+from clothflat.demo import SHIPPED_LABEL, run_demo
 
 
 def test_tiny_demo_runs_every_stage_then_reuses_them(recipe, tmp_path, capsys):
     results = run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
     labels = [r["label"] for r in results]
-    assert labels == ["ClothMaskPick-MPC", "MPC-CEM", "oracle", "random", "mask-random"]
+    assert labels == [SHIPPED_LABEL, "ClothMaskPick-MPC (cpu-tiny, just trained)", "MPC-CEM (cpu-tiny)", "oracle",
+                      "random", "mask-random"]
     for r in results:
         assert r["summary"]["all"]["episodes"] == 5 and len(r["episodes"][0]["nc"]) == 3
     report = (tmp_path / "report.md").read_text()
-    assert report.count("ClothMaskPick-MPC") == 6 and report.count("do nothing (initial NC)") == 6  # all + 5 tiers
+    assert report.count("ClothMaskPick-MPC (cpu-tiny") == 6 and report.count("do nothing (initial NC)") == 6  # all + 5 tiers
     assert (tmp_path / "report.png").stat().st_size > 5000 and (tmp_path / "rollout.rrd").stat().st_size > 1000
     first = capsys.readouterr().out
     assert "reusing" not in first
     run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
-    assert capsys.readouterr().out.count("reusing") == 7  # dataset, training, five evaluations
+    assert capsys.readouterr().out.count("reusing") == 8  # dataset, training, six evaluations
     saved = json.loads((tmp_path / "eval" / "MPC-CEM" / "result.json").read_text())
     assert saved["config"]["overrides"] == {"mask_source": "none"}
 

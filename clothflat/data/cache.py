@@ -12,10 +12,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from clothflat.data.hub import dataset_digest
-from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE
+from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, VIDEO_BACKEND
 
 CACHE_FORMAT = 1
 SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observation.nc", 1),
@@ -78,7 +79,7 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
     if stamp.exists() and json.loads(stamp.read_text()).get("digest") == digest:
         return SequenceCache(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    ds = LeRobotDataset(f"clothflat/{meta['name']}", root=root, video_backend="pyav")
+    ds = LeRobotDataset(f"clothflat/{meta['name']}", root=root, video_backend=VIDEO_BACKEND)
     keys = [k for k, feature in IMAGE_FEATURE.items() if feature in ds.meta.features]
     n = len(ds)
     size = ds.meta.features[IMAGE_FEATURE[keys[0]]]["shape"][0]
@@ -103,3 +104,25 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
     stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,
                                  "arrays": sorted(arrays)}))
     return SequenceCache(folder)
+
+
+def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],
+                episodes: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+    """A random (batch, length) window batch in the layout LeRobot's loader gives with delta indices."""
+    return to_lerobot_batch(cache.sample(batch, length, rng, episodes), keys)
+
+
+def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm)."""
+    out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
+           "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
+    for key in keys:
+        x = torch.from_numpy(np.ascontiguousarray(b[key]))
+        if key == "rgb":
+            x = x.permute(0, 1, 4, 2, 3).float() / 255.0
+        elif key == "depth":
+            x = x.permute(0, 1, 4, 2, 3) * 1000.0  # metres -> millimetres, as LeRobot loads depth
+        else:
+            x = x.unsqueeze(2).float()
+        out[IMAGE_FEATURE[key]] = x
+    return out

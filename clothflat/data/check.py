@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clothflat.data.lerobot_io import CLOTHFLAT_META, read_episode_table
+from clothflat.data.lerobot_io import CLOTHFLAT_META, VIDEO_BACKEND, read_episode_table
 from clothflat.data.recipe import parse_recipe
 
 NUMERIC_COLUMNS = ("action", "next.reward", "observation.nc")
@@ -55,7 +55,7 @@ def check_dataset(root: str | Path) -> dict:
         if n:
             problems.append(f"{n} non-finite values in {column}")
     try:
-        ds = LeRobotDataset(f"clothflat/{recipe.name}", root=root, video_backend="pyav")
+        ds = LeRobotDataset(f"clothflat/{recipe.name}", root=root, video_backend=VIDEO_BACKEND)
         first, last = ds[0], ds[len(ds) - 1]
         loaded = {"frames": len(ds), "episodes": ds.num_episodes, "keys": sorted(k for k in first if "." in k)}
         if not bool(last["observation.is_terminal"]):

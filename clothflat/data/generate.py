@@ -12,6 +12,7 @@ from __future__ import annotations
 import inspect
 import io
 import json
+import multiprocessing as mp
 import os
 import shutil
 import tarfile
@@ -19,28 +20,24 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
-from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, FPS, dataset_features, episode_frames, write_json
-from clothflat.data.recipe import EpisodeSpec, Recipe
+from clothflat.data.lerobot_io import (
+    CLOTHFLAT_META, EPISODES_META, FPS, SHARDS, VIDEO_BACKEND, dataset_features, episode_frames, policy_table,
+    quiet_library_progress, write_json,
+)
+from clothflat.data.merge import merge_shards
+from clothflat.data.recipe import EpisodeSpec, Recipe, parse_recipe
+from clothflat.env import ClothFlattenEnv, load_states
+from clothflat.experts import POLICIES, make_policy
 
-SHARDS = ".shards"
 PLAN_FILE = "plan.json"
-_MERGED_ENTRIES = ("data", "meta", "videos", "images", "README.md")
 _worker_env: dict = {}
-
-
-def policy_table() -> list[str]:
-    """Every registered policy name; `policy_index` in the data indexes this list."""
-    from clothflat.experts import POLICIES
-
-    return sorted(POLICIES)
 
 
 def _env_for(recipe: Recipe):
     """One environment per process and configuration, reused across episodes."""
-    from clothflat.env import ClothFlattenEnv
-
     key = json.dumps(recipe.cloth_config().to_dict(), sort_keys=True)
     if key not in _worker_env:
         _worker_env[key] = ClothFlattenEnv(recipe.cloth_config())
@@ -57,8 +54,6 @@ def start_state_index(bank, spec: EpisodeSpec) -> int:
 
 def make_episode_policy(spec: EpisodeSpec, config):
     """The episode's policy, given the env configuration when its constructor takes one."""
-    from clothflat.experts import POLICIES, make_policy
-
     params = dict(spec.params)
     if "config" in inspect.signature(POLICIES[spec.policy]).parameters:
         params["config"] = config
@@ -102,20 +97,17 @@ def shard_specs(recipe: Recipe, shard: int, plan: list[EpisodeSpec] | None = Non
 
 def build_shard(recipe: Recipe, shard: int, root: Path, progress=None) -> Path:
     """Write shard `shard` as a LeRobot dataset at `root` (which must not exist)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from clothflat.env import load_states
-
     bank = load_states(recipe.states)
     features = dataset_features(recipe.image_keys, recipe.storage, recipe.cloth_config().image_size)
     ds = LeRobotDataset.create(f"clothflat/{recipe.name}", fps=FPS, features=features, root=root,
-                               use_videos=recipe.storage == "video")
+                               use_videos=recipe.storage == "video", video_backend=VIDEO_BACKEND)
     records = []
     for spec in shard_specs(recipe, shard):
         episode, meta = run_episode(recipe, spec, bank)
         for frame in episode_frames(episode, recipe.image_keys):
             ds.add_frame(frame)
-        ds.save_episode(parallel_encoding=False)  # workers are daemonic processes: no encoder pool of their own
+        with quiet_library_progress():
+            ds.save_episode(parallel_encoding=False)  # workers are daemonic processes: no encoder pool of their own
         records.append(meta)
         if progress is not None:
             progress(1)
@@ -126,8 +118,6 @@ def build_shard(recipe: Recipe, shard: int, root: Path, progress=None) -> Path:
 
 def _build_shard_into(recipe_dict: dict, shard: int, shards_dir: str, queue=None) -> int:
     """Local-process worker: build a shard under a temporary name, then rename it into place."""
-    from clothflat.data.recipe import parse_recipe
-
     recipe = parse_recipe(recipe_dict)
     final = Path(shards_dir) / f"shard-{shard:05d}"
     tmp = final.with_name(f"{final.name}.tmp-{os.getpid()}")
@@ -139,8 +129,6 @@ def _build_shard_into(recipe_dict: dict, shard: int, shards_dir: str, queue=None
 
 def _build_shard_bytes(recipe_dict: dict, shard: int) -> bytes:
     """Ray worker: build a shard in local scratch space and return it as a tar archive."""
-    from clothflat.data.recipe import parse_recipe
-
     recipe = parse_recipe(recipe_dict)
     with tempfile.TemporaryDirectory() as scratch:
         root = build_shard(recipe, shard, Path(scratch) / "shard")
@@ -196,8 +184,6 @@ def generate(recipe: Recipe, out: str | Path, workers: int = 1, backend: str = "
             _run_local(recipe, todo, shards_dir, workers, bar)
     finally:
         bar.close()
-    from clothflat.data.merge import merge_shards
-
     return merge_shards(recipe, out)
 
 
@@ -212,8 +198,6 @@ class _BarQueue:
 
 
 def _run_local(recipe: Recipe, todo: list[int], shards_dir: Path, workers: int, bar) -> None:
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager, ctx.Pool(workers) as pool:
         queue = manager.Queue()

@@ -7,9 +7,14 @@ observation t, the action taken there and its reward; the last frame holds the f
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from pathlib import Path
+from types import SimpleNamespace
+from unittest import mock
 
+import datasets
 import numpy as np
 
 FPS = 2  # nominal: one frame per pick-and-place step
@@ -18,6 +23,30 @@ IMAGE_FEATURE = {"rgb": "observation.images.rgb", "depth": "observation.images.d
                  "mask": "observation.images.mask"}
 CLOTHFLAT_META = "meta/clothflat.json"
 EPISODES_META = "meta/clothflat_episodes.jsonl"
+SHARDS = ".shards"  # generation writes shards here; the merge moves them into the dataset and removes it
+MERGED_ENTRIES = ("data", "meta", "videos", "images", "README.md")  # what a merge puts into a dataset
+# Video decoding by pyav, which ships its own FFmpeg: LeRobot's default, torchcodec, needs a system FFmpeg
+# of its build and prints a traceback on every load where it has none before falling back to pyav.
+VIDEO_BACKEND = "pyav"
+VERBOSE_ENV = "CLOTHFLAT_VERBOSE"  # set to 1 to see the datasets library's and LeRobot's own progress bars
+
+
+@contextlib.contextmanager
+def quiet_library_progress():
+    """Silence the per-shard progress bars of `datasets` ("Map") and of LeRobot's aggregation ("Copy data
+    and videos") inside the block, unless CLOTHFLAT_VERBOSE=1; clothflat's own bars are unaffected."""
+    if os.environ.get(VERBOSE_ENV) == "1":
+        yield
+        return
+    was_enabled = datasets.utils.are_progress_bars_disabled() is False
+    datasets.utils.disable_progress_bars()
+    try:
+        silent = SimpleNamespace(tqdm=lambda iterable=None, **_: iterable)
+        with mock.patch("lerobot.datasets.aggregate.tqdm", silent):
+            yield
+    finally:
+        if was_enabled:
+            datasets.utils.enable_progress_bars()
 
 
 def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int) -> dict:
@@ -87,6 +116,13 @@ def observation_to_lerobot(obs: dict, keys: tuple[str, ...] = ("rgb", "depth", "
             tensor = torch.from_numpy(value.astype(np.float32))[None].expand(3, -1, -1)
         out[IMAGE_FEATURE[key]] = tensor.unsqueeze(0).contiguous()
     return out
+
+
+def policy_table() -> list[str]:
+    """Every registered policy name; `policy_index` in the data indexes this list."""
+    from clothflat.experts import POLICIES  # the experts import the env: kept out of this module's start-up
+
+    return sorted(POLICIES)
 
 
 def write_json(path: Path, data) -> None:

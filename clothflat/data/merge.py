@@ -6,7 +6,14 @@ import json
 import shutil
 from pathlib import Path
 
-from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, write_json
+import lerobot
+from lerobot.datasets.aggregate import aggregate_datasets
+from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+import clothflat
+from clothflat.data.lerobot_io import (
+    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table, quiet_library_progress, write_json,
+)
 from clothflat.data.recipe import Recipe
 
 MERGE_TMP = ".merge.tmp"
@@ -14,16 +21,12 @@ MERGE_TMP = ".merge.tmp"
 
 def merge_shards(recipe: Recipe, out: Path) -> Path:
     """Aggregate `out/.shards/shard-*` into `out`; safe to re-run after an interruption at any point."""
-    from lerobot.datasets.aggregate import aggregate_datasets
-
-    from clothflat.data.generate import SHARDS, _MERGED_ENTRIES
-
     shards_dir = out / SHARDS
     shards = [shards_dir / f"shard-{k:05d}" for k in range(recipe.num_shards)]
     missing = [s.name for s in shards if not s.exists()]
     if missing:
         raise RuntimeError(f"cannot merge: shards missing: {', '.join(missing[:5])}")
-    for entry in _MERGED_ENTRIES:  # a merge interrupted while moving into place leaves partial entries
+    for entry in MERGED_ENTRIES:  # a merge interrupted while moving into place leaves partial entries
         target = out / entry
         if target.is_dir():
             shutil.rmtree(target)
@@ -35,7 +38,8 @@ def merge_shards(recipe: Recipe, out: Path) -> Path:
     if len(shards) == 1:
         shutil.copytree(shards[0], tmp)
     else:
-        aggregate_datasets([repo_id] * len(shards), repo_id, roots=shards, aggr_root=tmp)
+        with quiet_library_progress():
+            aggregate_datasets([repo_id] * len(shards), repo_id, roots=shards, aggr_root=tmp)
     records = []
     for shard in shards:
         records += [json.loads(line) for line in (shard / EPISODES_META).read_text().splitlines() if line]
@@ -69,12 +73,6 @@ def _set_splits(root: Path, recipe: Recipe) -> None:
 
 def dataset_metadata(recipe: Recipe) -> dict:
     """Versions and provenance recorded with every dataset."""
-    import lerobot
-    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
-
-    import clothflat
-    from clothflat.data.generate import policy_table
-
     return {
         "name": recipe.name,
         "version": recipe.version,

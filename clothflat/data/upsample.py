@@ -13,7 +13,7 @@ from tqdm import tqdm
 from clothflat.data.augment import transform_action, transform_image
 from clothflat.data.cache import build_cache
 from clothflat.data.hub import normalise_version
-from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, FPS, dataset_features, episode_frames, \
+from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, FPS, VIDEO_BACKEND, dataset_features, episode_frames, \
     read_episode_table, write_json
 
 SYMMETRIES = [(k, f) for f in (False, True) for k in range(4)]  # (0, False) is the identity
@@ -40,7 +40,7 @@ def augment_dataset(root: str | Path, out: str | Path, copies: int, version: str
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     ds = LeRobotDataset.create(f"clothflat/{meta['name']}-aug", fps=FPS, root=tmp, use_videos=storage == "video",
-                               features=dataset_features(cache.image_keys, storage, size))
+                               features=dataset_features(cache.image_keys, storage, size), video_backend=VIDEO_BACKEND)
     new_records = []
     for e in tqdm(range(cache.num_episodes), desc="augmenting", unit="ep"):
         chosen = [0, *(1 + rng.permutation(len(SYMMETRIES) - 1)[: copies - 1])]

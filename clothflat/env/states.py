@@ -178,7 +178,11 @@ def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
 
 def load_states(name: str = "eval") -> StateBank:
     """A bank by name: 'eval', 'dev' or 'all' of the default bank shipped with clothflat (1,000 states
-    built from seed 0), or the path of a bank file (all of it)."""
+    built from seed 0), or the path of a bank file (all of it), or `PATH:eval` / `PATH:dev` for a split
+    of a bank file (e.g. the eval states of a bank built with `clothflat states build --seed ...`)."""
     if name in ("eval", "dev", "all"):
         return StateBank.load(PACKAGED_BANK).split(name)
+    path, _, split = str(name).rpartition(":")
+    if path and split in ("eval", "dev", "all"):
+        return StateBank.load(path).split(split)
     return StateBank.load(name)

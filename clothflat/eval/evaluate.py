@@ -19,6 +19,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     import clothflat
 
     overrides = overrides or {}
+    actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states)
     indices = select_states(bank, episodes)
     chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
@@ -40,7 +41,6 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     else:
         raise ValueError(f"unknown backend {backend!r}; choose local or ray")
     episodes_out = sorted((e for part in parts for e in part), key=lambda e: indices.index(e["bank_index"]))
-    actor = make_actor(policy, seed, device, **overrides)
     return {
         "label": label or Path(policy).name,
         "policy": policy,

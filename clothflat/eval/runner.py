@@ -10,6 +10,9 @@ from tqdm import tqdm
 
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv, load_states
+from clothflat.experts import POLICIES, make_policy
+from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
 
 NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
 
@@ -18,13 +21,12 @@ class CheckpointActor:
     """A trained planet_clothpick checkpoint acting through `select_action`, with planner overrides."""
 
     def __init__(self, path: str | Path, device: str = "cpu", **overrides):
-        from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
-
         self.policy = PlaNetClothPickPolicy.from_pretrained(Path(path))
         for key, value in overrides.items():
             if not hasattr(self.policy.config, key):
                 raise ValueError(f"unknown planner option {key!r}")
             setattr(self.policy.config, key, value)
+        self.policy.config.check()
         self.policy.config.device = device
         self.policy = self.policy.to(device).eval()
         self.parameters = sum(p.numel() for p in self.policy.model.transition.parameters())
@@ -32,40 +34,68 @@ class CheckpointActor:
     def reset(self) -> None:
         self.policy.reset()
 
+    @property
+    def stopped(self) -> bool:
+        """Whether the last action was the policy's stop (the cloth is left alone)."""
+        return self.policy.stopped
+
     def __call__(self, obs: dict, info: dict) -> np.ndarray:
         return self.policy.select_action(observation_to_lerobot(obs))[0].cpu().numpy()
 
 
-def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
-    """A scripted policy by name, `no-op`, or a checkpoint folder (pretrained_model or its parent)."""
+def checkpoint_dir(spec: str) -> Path | None:
+    """The model folder of a checkpoint spec (`pretrained:NAME`, a checkpoint folder or its
+    pretrained_model), or None for a scripted name or `no-op`; a path that does not exist is refused."""
+    if is_pretrained(spec):
+        return resolve_pretrained(spec)
+    if spec == NO_OP or spec in POLICIES:
+        return None
     path = Path(spec)
-    if path.exists():
-        model_dir = path / "pretrained_model" if (path / "pretrained_model").exists() else path
+    if not path.exists():
+        raise ValueError(f"no checkpoint at {spec!r} (and it is no policy name: use a scripted policy "
+                         f"({', '.join(sorted(POLICIES))}), {NO_OP!r}, or pretrained:NAME "
+                         f"({', '.join(shipped_models()) or 'none shipped'}))")
+    return path / "pretrained_model" if (path / "pretrained_model").exists() else path
+
+
+def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
+    """A scripted policy by name, `no-op`, a checkpoint folder (pretrained_model or its parent) or a
+    shipped model (`pretrained:NAME`). Planner overrides apply to checkpoints only."""
+    model_dir = checkpoint_dir(spec)
+    if model_dir is not None:
         return CheckpointActor(model_dir, device, **overrides)
+    if overrides:
+        raise ValueError(f"planner options {sorted(overrides)} apply to checkpoints only, not to {spec!r}")
     if spec == NO_OP:
         return None
-    from clothflat.experts import make_policy
-
     return make_policy(spec, seed=seed)
 
 
 def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
-    """One episode: NC and NI per step (index 0 = start), successes, mis-picks, seconds per action."""
+    """One episode: NC and NI per step (index 0 = start), successes, mis-picks, seconds per action, and
+    `stop`: the step at which the policy stopped (None if it never did). A stop ends the episode: the
+    cloth is left alone and the remaining steps keep its NC; it is not a mis-pick."""
     obs, info = env.reset(options={"state": state})
     if actor is not None and hasattr(actor, "reset"):
         actor.reset()
     nc, ni, success, mispick, seconds, actions = [info["nc"]], [info["ni"]], [info["success"]], [], [], []
-    for _ in range(steps):
-        if actor is None:
+    stop = None
+    for step in range(steps):
+        if actor is None or stop is not None:
             nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])
             continue
         t0 = time.perf_counter()
         action = np.asarray(actor(obs, info), dtype=np.float64)
         seconds.append(time.perf_counter() - t0)
+        if getattr(actor, "stopped", False):
+            stop = step
+            nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])
+            continue
         obs, _, _, _, info = env.step(action)
         nc.append(info["nc"]), ni.append(info["ni"]), success.append(info["success"])
         mispick.append(info["mispick"]), actions.append(action.tolist())
-    return {"nc": nc, "ni": ni, "success": success, "mispick": mispick, "seconds": seconds, "actions": actions}
+    return {"nc": nc, "ni": ni, "success": success, "mispick": mispick, "seconds": seconds, "actions": actions,
+            "stop": stop}
 
 
 def select_states(bank, episodes: int | None) -> list[int]:
@@ -85,7 +115,7 @@ def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: i
     bank = load_states(states)
     env = ClothFlattenEnv()
     try:
-        shared = make_actor(spec, seed, device, **overrides) if Path(spec).exists() else None
+        shared = make_actor(spec, seed, device, **overrides) if checkpoint_dir(spec) is not None else None
         results = []
         for i in tqdm(indices, desc=f"eval {label or Path(spec).name}", unit="episode", leave=False):
             actor = shared if shared is not None else make_actor(spec, seed + i, device, **overrides)

@@ -13,33 +13,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from clothflat.data.cache import SequenceCache, build_cache
-from clothflat.data.lerobot_io import IMAGE_FEATURE
+from clothflat.data.cache import build_cache, cache_batch
 from clothflat.training.flags import TrainConfig
 
 CHECKPOINTS = "checkpoints"
-
-
-def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],
-                episodes: np.ndarray | None = None) -> dict[str, torch.Tensor]:
-    """A random (batch, length) window batch in the layout LeRobot's loader gives with delta indices."""
-    return to_lerobot_batch(cache.sample(batch, length, rng, episodes), keys)
-
-
-def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
-    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm)."""
-    out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
-           "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
-    for key in keys:
-        x = torch.from_numpy(np.ascontiguousarray(b[key]))
-        if key == "rgb":
-            x = x.permute(0, 1, 4, 2, 3).float() / 255.0
-        elif key == "depth":
-            x = x.permute(0, 1, 4, 2, 3) * 1000.0  # metres -> millimetres, as LeRobot loads depth
-        else:
-            x = x.unsqueeze(2).float()
-        out[IMAGE_FEATURE[key]] = x
-    return out
 
 
 def train_split(root: Path) -> np.ndarray | None:

@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from clothflat.data.generate import SHARDS, generate
+from clothflat.data.generate import generate
+from clothflat.data.lerobot_io import SHARDS
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import read_episode_table
 

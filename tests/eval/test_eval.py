@@ -77,3 +77,32 @@ def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path
     assert (tmp_path / "r" / "report.png").exists()
     tier2 = markdown_table([oracle_result], "tier 2")
     assert tier2.count("\n") == 3 and "| do nothing (initial NC) | 1 |" in tier2
+
+
+def test_cli_refuses_planner_options_for_scripted_policies(capsys):
+    assert main(["eval", "--policy", "oracle", "--planner", "population=10", "--out", "unused"]) == 2
+    assert "apply to checkpoints only" in capsys.readouterr().err
+    assert main(["eval", "--policy", "no-op", "--planner", "stop_gain=0.01", "--out", "unused"]) == 2
+
+
+def test_cli_says_no_checkpoint_at_a_missing_path(tmp_path, capsys):
+    missing = tmp_path / "nothing" / "here"
+    assert main(["eval", "--policy", str(missing), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"no checkpoint at '{missing}'" in err and "oracle" in err and "pretrained:" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_version(capsys):
+    import clothflat
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"clothflat {clothflat.__version__}"
+
+
+def test_a_split_of_a_bank_file_by_suffix(tmp_path):
+    bank = load_states("all")
+    path = bank.save(tmp_path / "bank.npz")
+    assert len(load_states(f"{path}:eval")) == len(bank.split("eval")) == 100
+    assert len(load_states(str(path))) == len(bank)

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from clothflat.data.cache import build_cache
+from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.rssm import RSSMState, balanced_kl
 from clothflat.training.flags import parse_train_flags
-from clothflat.training.train import cache_batch, train
+from clothflat.training.train import train
 
 TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
             iterations=6, overshooting_warmup=1)
@@ -98,18 +98,18 @@ def test_fast_horizon_one_scorer_matches_the_plain_rollout(env):
     from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
     from clothflat.policies.planet_clothpick.world_model import to_model_images
 
-    embed = policy.model.encode(to_model_images(batch_images(batch, ("rgb",))))[:, 0]
+    encoded = policy.model.encode(to_model_images(batch_images(batch, ("rgb",))))
     h, _ = policy.model.transition.initial(1, "cpu")
-    state = policy.model.transition.posterior(h, embed, sample=False)
+    state = policy.model.transition.posterior(h, encoded.embed[:, 0], sample=False)
     actions = torch.rand(50, 1, 4) * 2 - 1
-    fast = policy.scorer(state)(actions)
+    fast = policy.scorer(state, encoded)(actions)
     assert fast.shape == (50,)
     rolled = policy.model.transition.imagine(state.h.expand(50, -1), state.z.expand(50, -1), actions, sample=False)
     out = policy.model.head(rolled.features())[:, 0]
     reward_of = policy._reward_function(state)
     assert torch.allclose(fast, reward_of(out, actions[:, 0]), atol=1e-5)
     policy.config.horizon = 2  # the general path adds the second step's reward to the same first step
-    two = policy.scorer(state)(torch.cat([actions, actions], 1))
+    two = policy.scorer(state, encoded)(torch.cat([actions, actions], 1))
     assert two.shape == (50,) and not torch.allclose(two, fast)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -23,6 +24,9 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     Model: `deter`, `stoch`, `hidden`, `embedding` sizes, `cnn_depth` (channels of the first conv),
     `min_std` of the Gaussians; `head` "reward" learns the reward (the paper), "nc" predicts the next NC
     and a mis-pick logit and computes the paper's reward from them with the known rule.
+    Action conditioning: the transition sees the raw 4-vector, plus `action_fourier` frequencies of sin/cos
+    features of it (0: none), plus with `action_local` the encoder's first two feature maps sampled at
+    the pick and the place pixel (the effect of a pick is local; horizon 1 only).
     Loss: `*_scale` weight each term (0 switches it off); KL balancing mixes KL(sg(post)||prior) and
     KL(post||sg(prior)) by `kl_balance` with `free_nats` on the batch mean; latent overshooting over
     `overshooting_distance` steps, its scale ramped in over `overshooting_warmup` updates; prior reward
@@ -35,6 +39,9 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     (stop once the sampling distribution has collapsed below this std or the elites' scores tie; 0 runs
     every iteration); `mask_source` "env" (ClothMaskPick-MPC with the observed mask), "model" (the
     decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32 or bf16 (autocast).
+    Stop rule (`head` nc; off while `stop_gain` is None): when the planned action's predicted NC gain is
+    below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
+    nothing; `policy.stopped` says so).
     """
 
     n_obs_steps: int = 1
@@ -53,6 +60,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     cnn_depth: int = 32
     min_std: float = 0.1
     head: str = "reward"
+    action_local: bool = False
+    action_fourier: int = 0
     # Loss
     observation_scale: float = 1.0
     reward_scale: float = 1.0
@@ -81,10 +90,16 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     planner_stop_std: float = 1e-3
     mask_source: str = "env"
     planner_dtype: str = "fp32"
+    stop_gain: float | None = None
+    stop_nc: float = 0.9
     seed: int = 0
 
     def __post_init__(self):
         super().__post_init__()
+        self.check()
+
+    def check(self) -> None:
+        """Refuse bad field values, naming the field and the value (also after planner overrides)."""
         choices = {"head": ("reward", "nc"), "belief": ("reset", "filter"), "planner_returns": ("mean", "best"),
                    "mask_source": ("env", "model", "none"), "planner_dtype": ("fp32", "bf16")}
         for name, allowed in choices.items():
@@ -95,6 +110,18 @@ class PlaNetClothPickConfig(PreTrainedConfig):
             raise ValueError(f"planet_clothpick inputs={self.inputs!r}: use rgb, depth or rgbd")
         if self.mask_source == "model" and "mask" not in output_keys:
             raise ValueError("mask_source='model' needs a decoded mask: add 'mask' to outputs")
+        if not isinstance(self.action_fourier, int) or not 0 <= self.action_fourier <= 16:
+            raise ValueError(f"planet_clothpick action_fourier={self.action_fourier!r} must be an integer in [0, 16]")
+        if self.action_local and self.horizon != 1:
+            raise ValueError(f"planet_clothpick action_local=True plans at horizon 1 only, got horizon={self.horizon}"
+                             " (later steps have no observation to read features from)")
+        if self.stop_gain is not None:
+            if not math.isfinite(self.stop_gain) or abs(self.stop_gain) > 1:
+                raise ValueError(f"planet_clothpick stop_gain={self.stop_gain!r} must be a finite NC change in [-1, 1]")
+            if self.head != "nc":
+                raise ValueError(f"planet_clothpick stop_gain needs head='nc' (it predicts NC), got head={self.head!r}")
+        if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
+            raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1}
         for name, low in positive.items():
             if getattr(self, name) < low:

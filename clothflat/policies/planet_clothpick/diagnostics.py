@@ -15,10 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from clothflat.data.cache import build_cache
+from clothflat.data.cache import build_cache, to_lerobot_batch
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
 from clothflat.policies.planet_clothpick.world_model import to_model_images
-from clothflat.training.train import to_lerobot_batch
 
 
 def held_out_episodes(root: Path, split: str) -> np.ndarray | None:
@@ -46,8 +45,9 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
     images = to_model_images(batch_images(batch, keys))
     valid = ~batch["action_is_pad"]
     actions, nc, reward = batch["action"], batch["observation.nc"], batch["next.reward"]
-    embeds = model.encode(images)
-    post, prior = model.transition.observe(embeds, actions, sample=False)
+    encoded = model.encode(images)
+    action_inputs = model.action_input(actions, encoded)
+    post, prior = model.transition.observe(encoded.embed, action_inputs, sample=False)
     out: dict = {"episodes": int(len(episodes)), "split": split, "belief": policy.config.belief}
     post_images, prior_images = model.decode(post), model.decode(prior)
     for key in model.outputs:
@@ -60,11 +60,11 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
         now = post.features().flatten(0, 1)
         nxt = prior.features().roll(-1, dims=1).flatten(0, 1)  # prior of t+1 at index t (the last is never a step)
     else:  # reset: each frame encoded from a zero belief
-        flat = embeds.flatten(0, 1)
+        flat = encoded.embed.flatten(0, 1)
         h0, _ = model.transition.initial(len(flat), flat.device)
         state = model.transition.posterior(h0, flat, sample=False)
         now = state.features()
-        nxt = model.transition.prior(model.transition.step_belief(state.h, state.z, actions.flatten(0, 1)),
+        nxt = model.transition.prior(model.transition.step_belief(state.h, state.z, action_inputs.flatten(0, 1)),
                                      sample=False).features()
     head_next = model.head(nxt)
     true_change = (nc[:, 1:] - nc[:, :-1]).flatten()

@@ -15,7 +15,7 @@ from clothflat.env.rewards import PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
 from clothflat.policies.planet_clothpick.rssm import RSSMState
-from clothflat.policies.planet_clothpick.world_model import LossWeights, WorldModel, to_model_images
+from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights, WorldModel, to_model_images
 
 MM_PER_M = 1000.0
 
@@ -35,15 +35,36 @@ def batch_images(batch: dict[str, Tensor], keys: tuple[str, ...]) -> dict[str, T
     return out
 
 
+def observed_mask(batch: dict[str, Tensor]) -> Tensor | None:
+    """The observed cloth mask (H, W) bool of a one-observation batch, or None when it has none."""
+    if IMAGE_KEY.format("mask") not in batch:
+        return None
+    return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
+
+
+def no_op_action(mask: Tensor | None, device) -> Tensor:
+    """A pick-and-place (1, 4) that moves nothing: pick and place at the image corner farthest from the
+    cloth mask (the top-left corner when there is no mask)."""
+    corners = torch.tensor([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]], device=device) * 0.98
+    best = corners[0]
+    if mask is not None and bool(mask.any()):
+        rows, cols = torch.nonzero(mask, as_tuple=True)
+        height, width = mask.shape
+        cloth = torch.stack([(cols.float() + 0.5) * 2 / width - 1, (rows.float() + 0.5) * 2 / height - 1], -1)
+        best = corners[torch.cdist(corners, cloth).min(dim=1).values.argmax()]
+    return torch.cat([best, best])[None]
+
+
 class OneStepScorer:
     """Scores first actions (N, 1, 4) from one belief: everything that does not depend on the action
-    (the state's share of the first layer, the GRU's hidden-state gates) is computed once."""
+    (the state's share of the first layer, the GRU's hidden-state gates) is computed once; `head(actions)`
+    gives the head's raw outputs after each action."""
 
-    def __init__(self, model: WorldModel, state: RSSMState, reward_of):
+    def __init__(self, model: WorldModel, state: RSSMState, encoded: Encoded, reward_of):
         t = model.transition
         stoch = t.stoch
         weight = t.embed_state_action.weight
-        self.model, self.t, self.reward_of = model, t, reward_of
+        self.model, self.t, self.encoded, self.reward_of = model, t, encoded, reward_of
         self.h = state.h
         self.state_part = F.linear(state.z, weight[:, :stoch], t.embed_state_action.bias)
         self.action_weight = weight[:, stoch:]
@@ -51,9 +72,9 @@ class OneStepScorer:
         self.prior_mean_weight = t.prior_out.weight[:stoch]
         self.prior_mean_bias = t.prior_out.bias[:stoch]
 
-    def __call__(self, actions: Tensor) -> Tensor:
+    def head(self, actions: Tensor) -> Tensor:
         t = self.t
-        a = actions[:, 0]
+        a = self.model.action_input(actions[:, 0], self.encoded)
         x = F.relu(self.state_part + F.linear(a, self.action_weight))
         gi = F.linear(x, t.rnn.weight_ih, t.rnn.bias_ih)
         i_r, i_z, i_n = gi.chunk(3, -1)
@@ -62,7 +83,10 @@ class OneStepScorer:
         z = torch.sigmoid(i_z + h_z)
         h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h
         mean = F.linear(F.relu(t.embed_prior(h)), self.prior_mean_weight, self.prior_mean_bias)
-        return self.reward_of(self.model.head(torch.cat([h, mean], -1)), a)
+        return self.model.head(torch.cat([h, mean], -1))
+
+    def __call__(self, actions: Tensor) -> Tensor:
+        return self.reward_of(self.head(actions), actions[:, 0])
 
 
 class PlaNetClothPickPolicy(PreTrainedPolicy):
@@ -77,7 +101,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         self.config = config
         c = config
         self.model = WorldModel(c.input_keys, c.output_keys, c.deter, c.stoch, c.hidden, c.embedding, c.cnn_depth,
-                                c.min_std, head=c.head)
+                                c.min_std, head=c.head, action_local=c.action_local, action_fourier=c.action_fourier)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.reset()
 
@@ -88,7 +112,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
     def reset(self):
         """Forget the belief and restart the planner's random stream (same seed, same actions)."""
         self._belief: RSSMState | None = None
-        self._last_action: Tensor | None = None
+        self._last_input: Tensor | None = None  # the transition's input of the last action
+        self.stopped = False  # whether the last select_action was the stop rule's
         self._planner_rng = torch.Generator().manual_seed(self.config.seed)
         self.last_plan_trace: list = []
 
@@ -129,11 +154,13 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """Plan one pick-and-place (1, 4) for the current observation."""
+        """Plan one pick-and-place (1, 4) for the current observation. With the stop rule on and nothing
+        worth doing, `stopped` is set and the action is a no-op: a pick off the cloth, which moves nothing."""
         c = self.config
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
-        state = self.belief(batch, filtered=c.belief == "filter")
+        encoded = self.encode_observation(batch)
+        state = self.posterior(encoded, filtered=c.belief == "filter")
         mask = self._plan_mask(batch, state)
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
                         mask_pick=mask is not None, stop_std=c.planner_stop_std)
@@ -143,34 +170,61 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         later = self._later_masks(state) if c.horizon > 1 and "mask" in self.model.decoders and mask is not None \
             else None
         with autocast:
-            plan = cem_plan(self.scorer(state), cem, mask, self._planner_rng, device, self.last_plan_trace, later)
+            plan = cem_plan(self.scorer(state, encoded), cem, mask, self._planner_rng, device, self.last_plan_trace,
+                            later)
         action = plan[:1].float()
-        self._belief, self._last_action = state, action
+        self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action)
+        if self.stopped:
+            action = no_op_action(observed_mask(batch), device)
+        self._belief = state
+        self._last_input = self.model.action_input(action, encoded)
         return action
 
     # --- planning helpers -----------------------------------------------------------------------
-    @torch.no_grad()
-    def belief(self, batch: dict[str, Tensor], filtered: bool = False) -> RSSMState:
-        """The posterior state of an observation batch (on the model's device): from a zero belief, or,
-        with `filtered`, from the previous belief and action when there is one."""
-        images = to_model_images(batch_images(batch, self.config.input_keys))
-        embed = self.model.encode(images)[:, 0]
+    def encode_observation(self, batch: dict[str, Tensor]) -> Encoded:
+        """The model's encoding (B = T = 1) of one observation batch."""
+        return self.model.encode(to_model_images(batch_images(batch, self.config.input_keys)))
+
+    def posterior(self, encoded: Encoded, filtered: bool = False) -> RSSMState:
+        """The posterior state of an encoded observation: from a zero belief, or, with `filtered`, from the
+        previous belief and action when there is one."""
+        embed = encoded.embed[:, 0]
         t = self.model.transition
         if filtered and self._belief is not None:
-            h = t.step_belief(self._belief.h, self._belief.z, self._last_action.to(embed.device))
+            h = t.step_belief(self._belief.h, self._belief.z, self._last_input.to(embed.device))
         else:
             h, _ = t.initial(embed.shape[0], embed.device)
         return t.posterior(h, embed, sample=False)
 
-    def scorer(self, state: RSSMState):
-        """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1)."""
+    @torch.no_grad()
+    def belief(self, batch: dict[str, Tensor], filtered: bool = False) -> RSSMState:
+        """The posterior state of an observation batch (on the model's device); see `posterior`."""
+        return self.posterior(self.encode_observation(batch), filtered)
+
+    def predicted_gain(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> Tensor:
+        """The NC head's expected coverage change of actions (N, 4): (1 - P(mis-pick)) (NC' - NC now)."""
+        out = OneStepScorer(self.model, state, encoded, None).head(actions[:, None].float()).float()
+        nc_now = self.model.head(state.features())[:, 0].float()
+        return (1 - torch.sigmoid(out[:, 1])) * (out[:, 0].clamp(0, 1) - nc_now)
+
+    def should_stop(self, state: RSSMState, encoded: Encoded, action: Tensor) -> bool:
+        """The stop rule: the planned action is predicted to gain less than `stop_gain` and the predicted
+        NC of the current state is at least `stop_nc`."""
+        c = self.config
+        nc_now = float(self.model.head(state.features())[0, 0])
+        return nc_now >= c.stop_nc and float(self.predicted_gain(state, encoded, action)[0]) < c.stop_gain
+
+    def scorer(self, state: RSSMState, encoded: Encoded):
+        """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1) of the
+        observation `encoded`."""
         reward_of = self._reward_function(state)
         if self.config.horizon == 1:
-            return OneStepScorer(self.model, state, reward_of)
+            return OneStepScorer(self.model, state, encoded, reward_of)
 
         def score(actions: Tensor) -> Tensor:
             n = actions.shape[0]
-            rolled = self.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), actions, sample=False)
+            inputs = self.model.action_input(actions)  # horizon > 1 has no action-local features (config)
+            rolled = self.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), inputs, sample=False)
             out = self.model.head(rolled.features())
             return sum(reward_of(out[:, k], actions[:, k]) for k in range(actions.shape[1]))
 
@@ -192,7 +246,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
     def _later_masks(self, state: RSSMState):
         """Masks of plan steps 2..H, decoded from the prior rolled along a plan's actions (all but the last)."""
         def masks(plan: Tensor) -> list[Tensor]:
-            rolled = self.model.transition.imagine(state.h, state.z, plan[None, :-1].float(), sample=False)
+            inputs = self.model.action_input(plan[None, :-1].float())
+            rolled = self.model.transition.imagine(state.h, state.z, inputs, sample=False)
             decoded = self.model.decode(rolled)["mask"]  # (1, H-1, 1, H_img, W_img), model scale
             steps = [decoded[0, k, 0] > 0.0 for k in range(decoded.shape[1])]
             return [m if m.any() else torch.ones_like(m) for m in steps]  # an empty decoded mask restricts nothing
@@ -204,6 +259,6 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         if source == "none":
             return None
         if source == "env":
-            return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
+            return observed_mask(batch)
         decoded = self.model.decoders["mask"](state.features())
         return decoded[0, 0] > 0.0  # model scale: mask - 0.5

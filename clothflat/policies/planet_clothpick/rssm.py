@@ -9,6 +9,7 @@ transition and is predicted from the state at t + 1.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -39,7 +40,8 @@ def stack_states(states: list[RSSMState], dim: int = 1) -> RSSMState:
 
 
 class ConvEncoder(nn.Module):
-    """(B, C, 64, 64) in [-0.5, 0.5] -> (B, embedding)."""
+    """(B, C, 64, 64) in [-0.5, 0.5] -> (B, embedding); `feature_maps` also gives the first two layers'
+    activations (B, depth, 31, 31) and (B, 2 depth, 14, 14) for action-local conditioning."""
 
     def __init__(self, channels: int, depth: int = 32, embedding: int = 1024):
         super().__init__()
@@ -55,6 +57,44 @@ class ConvEncoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.fc(self.convs(x))
+
+    def feature_maps(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """The embedding and the activations after the first and second conv layers."""
+        maps = []
+        for index, layer in enumerate(self.convs):
+            x = layer(x)
+            if index in (1, 3):  # after the ReLUs of conv 1 and conv 2
+                maps.append(x)
+        return self.fc(x), maps
+
+
+def conv_grid(x: torch.Tensor, layer: int, size: int) -> torch.Tensor:
+    """Pixel-space coordinates in [-1, 1] (the 64-pixel input) to grid_sample coordinates (align_corners)
+    of the map after `layer` (1-based) 4x4 stride-2 unpadded convs, of `size` cells: cell k of that map is
+    centred on input pixel coordinate centre_l(k) = centre_{l-1}(2k + 1.5), centre_0(k) = k + 0.5."""
+    scale, offset = 1.0, 0.5
+    for _ in range(layer):
+        scale, offset = 2 * scale, 1.5 * scale + offset
+    cell = ((x + 1) * 32 - offset) / scale
+    return 2 * cell / (size - 1) - 1
+
+
+def sample_points(maps: list[torch.Tensor], points: torch.Tensor) -> torch.Tensor:
+    """Bilinear samples of conv feature maps (M, C_l, S_l, S_l) at pixel-space points (M, P, 2) (x = column,
+    y = row, as the planner's mask test) -> (M, P, sum C_l); points off the map take its border."""
+    out = []
+    for layer, fmap in enumerate(maps, start=1):
+        grid = conv_grid(points, layer, fmap.shape[-1]).unsqueeze(2).to(fmap.dtype)  # (M, P, 1, 2)
+        sampled = F.grid_sample(fmap, grid, mode="bilinear", padding_mode="border", align_corners=True)
+        out.append(sampled[..., 0].transpose(1, 2))  # (M, P, C_l)
+    return torch.cat(out, dim=-1)
+
+
+def fourier_features(x: torch.Tensor, frequencies: int) -> torch.Tensor:
+    """sin and cos of 2^k pi x for k < frequencies, per coordinate: (..., D) -> (..., 2 D frequencies)."""
+    scales = math.pi * 2.0 ** torch.arange(frequencies, device=x.device, dtype=x.dtype)
+    angles = (x.unsqueeze(-1) * scales).flatten(-2)
+    return torch.cat([torch.sin(angles), torch.cos(angles)], dim=-1)
 
 
 class ConvDecoder(nn.Module):

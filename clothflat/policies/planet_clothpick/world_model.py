@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from clothflat.policies.planet_clothpick.rssm import (
-    ConvDecoder, ConvEncoder, RSSMState, Transition, balanced_kl, mlp_head,
+    ConvDecoder, ConvEncoder, RSSMState, Transition, balanced_kl, fourier_features, mlp_head, sample_points,
 )
 
 CHANNELS = {"rgb": 3, "depth": 1, "mask": 1}
@@ -56,29 +56,71 @@ class LossWeights:
     prior_reward: float = 0.1
 
 
+@dataclass
+class Encoded:
+    """Embeddings (B, T, E) of observations and, with action-local conditioning, the encoder's first two
+    feature maps (B, T, C_l, S_l, S_l) from which the actions taken there are read."""
+
+    embed: torch.Tensor
+    maps: list[torch.Tensor]
+
+    def frame(self, t: int) -> Encoded:
+        """Frame t alone, as a batch (B, 1, ...)."""
+        return Encoded(self.embed[:, t:t + 1], [m[:, t:t + 1] for m in self.maps])
+
+
 class WorldModel(nn.Module):
-    """Encoder of the input keys, RSSM, decoders of the output keys, and a reward or next-NC head."""
+    """Encoder of the input keys, RSSM, decoders of the output keys, and a reward or next-NC head.
+
+    The transition reads an action through `action_input`: the raw 4-vector, with `action_fourier`
+    frequencies of sin/cos features of it, and with `action_local` the encoder's feature maps of the
+    observation the action was taken in, sampled bilinearly at the pick and the place pixel."""
 
     def __init__(self, inputs: tuple[str, ...], outputs: tuple[str, ...], deter: int = 200, stoch: int = 30,
                  hidden: int = 200, embedding: int = 1024, cnn_depth: int = 32, min_std: float = 0.1,
-                 action_dim: int = 4, head: str = "reward"):
+                 head: str = "reward", action_local: bool = False, action_fourier: int = 0):
         super().__init__()
         if head not in ("reward", "nc"):
             raise ValueError(f"head must be 'reward' or 'nc', got {head!r}")
         self.inputs, self.outputs, self.head_kind = inputs, outputs, head
+        self.action_local, self.action_fourier = action_local, action_fourier
         in_channels = sum(CHANNELS[k] for k in inputs)
         self.encoder = ConvEncoder(in_channels, cnn_depth, embedding)
+        action_dim = 4 + 8 * action_fourier + (2 * 3 * cnn_depth if action_local else 0)
         self.transition = Transition(deter, stoch, hidden, action_dim, embedding, min_std)
         feats = deter + stoch
         self.decoders = nn.ModuleDict({k: ConvDecoder(feats, CHANNELS[k], cnn_depth, embedding) for k in outputs})
         # reward head: the reward of the transition into this state; nc head: NC and mis-pick logit
         self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2)
 
-    def encode(self, images: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Model-scale images (B, T, C, H, W) of the input keys -> embeddings (B, T, E)."""
+    def encode(self, images: dict[str, torch.Tensor]) -> Encoded:
+        """Model-scale images (B, T, C, H, W) of the input keys -> embeddings (B, T, E) (and feature maps)."""
         x = torch.cat([images[k] for k in self.inputs], dim=-3)
         batch, steps = x.shape[:2]
-        return self.encoder(x.flatten(0, 1)).view(batch, steps, -1)
+        if not self.action_local:
+            return Encoded(self.encoder(x.flatten(0, 1)).view(batch, steps, -1), [])
+        embed, maps = self.encoder.feature_maps(x.flatten(0, 1))
+        return Encoded(embed.view(batch, steps, -1), [m.view(batch, steps, *m.shape[1:]) for m in maps])
+
+    def action_input(self, actions: torch.Tensor, encoded: Encoded | None = None) -> torch.Tensor:
+        """The transition's input for actions (B, T, 4) taken in the observations `encoded` (B, T, ...), or
+        for N candidate actions (N, 1, 4) or (N, 4) in one observation (B = T = 1) -> (..., action_dim).
+        Action-local features need the observation; without one (imagined steps) they are refused."""
+        parts = [actions]
+        if self.action_fourier:
+            parts.append(fourier_features(actions, self.action_fourier))
+        if self.action_local:
+            if encoded is None:
+                raise ValueError("action-local conditioning needs the observation the action is taken in")
+            maps = [m.flatten(0, 1) for m in encoded.maps]  # (M, C, S, S), M = B * T
+            points = actions.reshape(len(maps[0]), -1, 2)  # pick and place of each action, per map
+            local = sample_points(maps, points)  # (M, P, C)
+            parts.append(local.reshape(*actions.shape[:-1], -1))
+        return torch.cat(parts, dim=-1)
+
+    def observe(self, encoded: Encoded, actions: torch.Tensor, sample: bool = True) -> tuple[RSSMState, RSSMState]:
+        """Posterior and prior states (B, T, ...) of encoded observations under the actions (B, T, 4)."""
+        return self.transition.observe(encoded.embed, self.action_input(actions, encoded), sample)
 
     def decode(self, state: RSSMState) -> dict[str, torch.Tensor]:
         """States (B, T, ...) -> reconstructed images (B, T, C, H, W) per output key."""
@@ -100,7 +142,9 @@ class WorldModel(nn.Module):
         images: model-scale (B, T, C, H, W) per key; actions (B, T, 4); rewards, nc, mispick (B, T);
         valid (B, T) bool, False on padding. Reward r_t and mis-pick m_t belong to the transition t -> t+1.
         """
-        post, prior = self.transition.observe(self.encode(images), actions)
+        encoded = self.encode(images)
+        action_inputs = self.action_input(actions, encoded)
+        post, prior = self.transition.observe(encoded.embed, action_inputs)
         terms: dict[str, torch.Tensor] = {}
         zero = actions.new_zeros(())
         if w.observation:
@@ -117,7 +161,7 @@ class WorldModel(nn.Module):
             if w.prior_reward else zero
         kl_loss, kl_value = balanced_kl(post_next, prior_next, w.kl_balance, w.free_nats, step)
         terms["kl"], terms["kl_value"] = kl_loss, kl_value
-        terms["overshooting"] = self._overshooting(post, actions, valid, w) if w.overshooting_kl else zero
+        terms["overshooting"] = self._overshooting(post, action_inputs, valid, w) if w.overshooting_kl else zero
         terms["loss"] = (w.observation * terms.get("observation", zero) + w.reward * terms["reward"]
                          + w.kl * terms["kl"] + w.prior_reward * terms["prior_reward"]
                          + w.overshooting_kl * terms["overshooting"])
@@ -133,7 +177,8 @@ class WorldModel(nn.Module):
 
     def _overshooting(self, post: RSSMState, actions, valid, w: LossWeights) -> torch.Tensor:
         """Latent overshooting: priors rolled d = 2..D steps open-loop from each posterior, matched to the
-        posterior d steps later by the balanced KL (distance 1 is the ordinary KL term)."""
+        posterior d steps later by the balanced KL (distance 1 is the ordinary KL term). `actions` are the
+        transition's inputs (with action-local features, those of the observed frames)."""
         steps = actions.shape[1]
         total, count = actions.new_zeros(()), 0
         for d in range(2, w.overshooting_distance + 1):

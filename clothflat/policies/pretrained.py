@@ -1,0 +1,31 @@
+"""Models shipped inside the package: `pretrained:NAME` names the folder `clothflat/pretrained/NAME`
+(a LeRobot `pretrained_model` folder with its model card, README.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+PREFIX = "pretrained:"
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+
+
+def shipped_models() -> list[str]:
+    """Names of the shipped models."""
+    if not SHIPPED_DIR.is_dir():
+        return []
+    return sorted(p.name for p in SHIPPED_DIR.iterdir() if (p / "config.json").is_file())
+
+
+def is_pretrained(spec: str) -> bool:
+    return str(spec).startswith(PREFIX)
+
+
+def resolve_pretrained(spec: str) -> Path:
+    """`pretrained:NAME` -> the folder that `PlaNetClothPickPolicy.from_pretrained` and `lerobot-eval
+    --policy.path` load; an unknown name is refused with the list of shipped names."""
+    if not is_pretrained(spec):
+        raise ValueError(f"{spec!r} is not a pretrained name: use {PREFIX}NAME")
+    name = str(spec)[len(PREFIX):]
+    if name not in shipped_models():
+        raise ValueError(f"no shipped model named {name!r}; shipped: {', '.join(shipped_models()) or 'none'}")
+    return SHIPPED_DIR / name

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# The [learning] levers at one budget: train `cpu-small` (today's recipe) and `cpu-small` with action-local
+# conditioning on `small`, in parallel, one core each, MINUTES of wall clock each; then evaluate
+# ClothMaskPick-MPC with and without the stop rule on the eval bank and on a held-out bank built from
+# another seed (never tuned on), the oracle and doing nothing on both, and the within-state ranking check.
+#   scripts/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
+# Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
+set -euo pipefail
+minutes="${1:-55}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/levers}"
+source "$(dirname "$0")/venv.sh"
+export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
+heldout="$out/heldout-s2026.npz"
+stop="stop_gain=0.005 stop_nc=0.9"
+[ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
+mkdir -p "$out"
+[ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
+
+declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true")
+for run in cpu-small cpu-small-local; do
+  [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \
+    --dataset.root="$data" --output_dir="$out/$run" --policy.device=cpu --time_budget_s=$((minutes * 60)) \
+    ${lever[$run]} > "$out/$run.train.log" 2>&1 &
+done
+wait
+[ -f "$out/rank_check.md" ] || python scripts/rank_check.py "$out/cpu-small/checkpoints/last" \
+  "$out/cpu-small-local/checkpoints/last" > "$out/rank_check.md"
+
+evaluate() {  # label policy states ["KEY=VALUE ..." planner overrides]
+  local label="$1" policy="$2" states="$3" extra=()
+  [ -n "${4:-}" ] && read -ra extra <<< "--planner $4"
+  local dir="$out/results/$label"
+  [ -f "$dir/result.json" ] && return 0
+  clothflat eval --policy "$policy" --states "$states" --label "${label#*/}" --steps 20 --out "$dir" "${extra[@]}" \
+    > "$dir.log" 2>&1 || echo "evaluation $label failed: see $dir.log"
+}
+mkdir -p "$out/results"
+held="$heldout:eval" local="$out/cpu-small-local/checkpoints/last" ref="$out/cpu-small/checkpoints/last"
+jobs_list=(  # the bar's rows first: the best recipe and today's on both banks, then the single levers
+  "eval/CMP-local-stop|$local|eval|$stop" "eval/CMP-cpu-small|$ref|eval|"
+  "heldout/CMP-local-stop|$local|$held|$stop" "heldout/CMP-cpu-small|$ref|$held|"
+  "eval/oracle|oracle|eval|" "heldout/oracle|oracle|$held|"
+  "eval/CMP-local|$local|eval|" "eval/CMP-cpu-small-stop|$ref|eval|$stop"
+)  # every table also carries the do-nothing row (the initial NC)
+mkdir -p "$out/results/eval" "$out/results/heldout"
+for spec in "${jobs_list[@]}"; do  # two evaluations at a time
+  IFS='|' read -r label policy states planner <<< "$spec"
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+  echo "evaluating $label"
+  evaluate "$label" "$policy" "$states" "$planner" &
+done
+wait
+for name in eval heldout; do
+  clothflat report "$out/results/$name"/*/result.json --out "$out/results/$name" > /dev/null
+done

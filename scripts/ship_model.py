@@ -1,0 +1,87 @@
+"""Ship a trained checkpoint inside the package as `pretrained:NAME`, with its model card.
+
+Copies CHECKPOINT's pretrained_model folder to clothflat/pretrained/NAME (planner settings given with
+--planner are written into its config.json, so the shipped model acts as it was evaluated) and writes
+README.md: the dataset recipe, version and sha256, the exact training command and seed, the commit,
+and the result tables of the given evaluation results (one section per bank).
+
+    python scripts/ship_model.py outputs/run/checkpoints/last cpu-small --dataset datasets/generated/small \
+        --command "clothflat train ..." --planner stop_gain=0.005 --results "eval bank=a.json,b.json" ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+from clothflat.data.hub import dataset_digest
+from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.eval.report import load_results, markdown_table
+from clothflat.policies.pretrained import SHIPPED_DIR
+
+MAX_BYTES = 25 * 2**20
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("checkpoint")
+    parser.add_argument("name")
+    parser.add_argument("--dataset", required=True, help="the dataset folder it was trained on")
+    parser.add_argument("--command", required=True, help="the exact training command")
+    parser.add_argument("--planner", nargs="*", default=[], metavar="KEY=VALUE", help="acting settings to ship")
+    parser.add_argument("--results", nargs="*", default=[], metavar="BANK=A.json,B.json",
+                        help="evaluation results per bank, for the card's tables")
+    parser.add_argument("--notes", default="", help="a paragraph for the card")
+    args = parser.parse_args()
+    source = Path(args.checkpoint)
+    source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
+    out = SHIPPED_DIR / args.name
+    if out.exists():
+        shutil.rmtree(out)
+    shutil.copytree(source, out, ignore=shutil.ignore_patterns("train_config.json"))
+    config = json.loads((out / "config.json").read_text())
+    for item in args.planner:
+        key, _, raw = item.partition("=")
+        if key not in config:
+            raise SystemExit(f"--planner {item!r}: {key!r} is no field of the checkpoint's config")
+        config[key] = json.loads(raw)
+    (out / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+    train_config = json.loads((source / "train_config.json").read_text())
+    meta = json.loads((Path(args.dataset) / CLOTHFLAT_META).read_text())
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    step = json.loads((source.parent / "training_state" / "training_step.json").read_text())["step"] \
+        if (source.parent / "training_state" / "training_step.json").exists() else "?"
+    lines = [
+        f"# pretrained:{args.name}", "",
+        "A PlaNet-ClothPick world model (clothflat's `planet_clothpick` policy) acting with ClothMaskPick-MPC.",
+        "", "| | |", "|---|---|",
+        f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
+        f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` remakes it byte for byte |",
+        f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(args.dataset)}` |",
+        f"| training command | `{args.command}` |",
+        f"| seed | {train_config.get('seed')} |",
+        f"| updates | {step} |",
+        f"| commit (shipped from) | `{commit}` |",
+        f"| acting settings | {', '.join(args.planner) or 'as trained'} |",
+        "", args.notes, "",
+        f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{out.relative_to(SHIPPED_DIR.parent.parent)}\")`, "
+        f"`clothflat eval --policy pretrained:{args.name}`, `lerobot-eval --policy.path=<this folder>`.", "",
+    ]
+    for spec in args.results:
+        bank, _, files = spec.partition("=")
+        results = load_results(files.split(","))
+        lines += [f"## Results: {bank}", ""]
+        for group in results[0]["summary"]:
+            lines += [f"### {group}", "", markdown_table(results, group), ""]
+    (out / "README.md").write_text("\n".join(lines))
+    size = sum(p.stat().st_size for p in out.iterdir())
+    if size > MAX_BYTES:
+        raise SystemExit(f"{out} holds {size / 2**20:.1f} MiB, over the 25 MiB limit")
+    print(f"shipped {source} as pretrained:{args.name} ({size / 2**20:.1f} MiB) in {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""The [learning] levers: action-local and Fourier conditioning, and the stop rule."""
+
+import numpy as np
+import pytest
+import torch
+
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.eval.evaluate import evaluate
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
+
+TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
+            iterations=6, overshooting_warmup=1)
+
+
+def _policy(**overrides):
+    torch.manual_seed(0)
+    return PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", **{**TINY, **overrides}))
+
+
+@pytest.mark.parametrize("layer, size", [(1, 31), (2, 14)])
+def test_conv_grid_lands_on_the_cell_centred_on_the_pixel(layer, size):
+    # cell k after `layer` 4x4 stride-2 convs is centred on input coordinate 2^layer k + c (c = 2, 5)
+    centre = {1: lambda k: 2 * k + 2, 2: lambda k: 4 * k + 5}[layer]
+    k = torch.arange(size, dtype=torch.float64)
+    x = centre(k) / 32 - 1  # pixel-space coordinate of that input point
+    assert torch.allclose(conv_grid(x, layer, size), 2 * k / (size - 1) - 1, atol=1e-9)
+
+
+def test_sample_points_reads_the_cell_under_a_point():
+    # a map whose value is the column index in channel 0 and the row index in channel 1
+    size = 14
+    cols = torch.arange(size, dtype=torch.float32).expand(size, size)
+    fmap = torch.stack([cols, cols.T])[None]  # (1, 2, 14, 14)
+    x, y = (4 * 3 + 5) / 32 - 1, (4 * 9 + 5) / 32 - 1  # centres of column 3 and row 9
+    out = sample_points([torch.zeros(1, 1, 31, 31), fmap], torch.tensor([[[x, y]]]))
+    assert out.shape == (1, 1, 3) and torch.allclose(out[0, 0, 1:], torch.tensor([3.0, 9.0]), atol=1e-5)
+
+
+def test_fourier_features_shape_and_values():
+    x = torch.tensor([[0.25, -0.5, 0.0, 1.0]])
+    f = fourier_features(x, 3)
+    assert f.shape == (1, 24)
+    assert torch.allclose(f[0, 0], torch.sin(torch.tensor(0.25 * np.pi)))  # k = 0 of the first coordinate
+    assert torch.allclose(f[0, 12], torch.cos(torch.tensor(0.25 * np.pi)))
+
+
+@pytest.mark.parametrize("lever", [{"action_local": True}, {"action_fourier": 4},
+                                   {"action_local": True, "action_fourier": 2}])
+def test_conditioned_fast_scorer_matches_the_plain_transition(env, lever):
+    policy = _policy(head="nc", **lever).eval()
+    model = policy.model
+    width = 4 + 8 * lever.get("action_fourier", 0) + (2 * 3 * 8 if lever.get("action_local") else 0)
+    assert model.transition.embed_state_action.in_features == 8 + width  # stoch + action input
+    obs, _ = env.reset(seed=1)
+    encoded = policy.encode_observation(observation_to_lerobot(obs))
+    state = policy.posterior(encoded)
+    actions = torch.rand(40, 1, 4, generator=torch.Generator().manual_seed(0)) * 2 - 1
+    inputs = model.action_input(actions, encoded)
+    assert inputs.shape == (40, 1, width)
+    assert torch.equal(inputs, model.action_input(actions, encoded))  # deterministic
+    rolled = model.transition.imagine(state.h.expand(40, -1), state.z.expand(40, -1), inputs, sample=False)
+    scorer = policy.scorer(state, encoded)
+    assert torch.allclose(scorer.head(actions), model.head(rolled.features())[:, 0], atol=1e-5)
+    if lever.get("action_local"):  # different picks read different features: the score depends on them
+        moved = actions.clone()
+        moved[:, 0, :2] = -moved[:, 0, :2]
+        assert not torch.allclose(model.action_input(moved, encoded)[..., 4:], inputs[..., 4:])
+
+
+def test_action_local_trains_the_encoder_through_the_transition(dataset):
+    from clothflat.data.cache import build_cache, cache_batch
+
+    policy = _policy(head="nc", action_local=True, observation_scale=0.0, kl_scale=0.0,
+                     overshooting_kl_scale=0.0, reward_scale=0.0, prior_reward_scale=1.0).train()
+    batch = cache_batch(build_cache(dataset, progress=False), 2, 4, np.random.default_rng(0), ("rgb",))
+    loss, terms = policy(batch)
+    loss.backward()
+    # only the prior head loss is on: the encoder learns through the embedding and the action features
+    assert np.isfinite(terms["prior_reward"])
+    assert float(policy.model.encoder.convs[0].weight.grad.abs().sum()) > 0
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"action_fourier": -1}, "action_fourier=-1"),
+    ({"action_local": True, "horizon": 2}, "horizon=2"),
+    ({"head": "nc", "stop_gain": float("nan")}, "stop_gain=nan"),
+    ({"head": "nc", "stop_gain": 3.0}, "stop_gain=3.0"),
+    ({"stop_gain": 0.01}, "head='reward'"),
+    ({"stop_nc": 1.5}, "stop_nc=1.5"),
+])
+def test_bad_lever_values_are_refused_by_name(bad, match):
+    with pytest.raises(ValueError, match=match):
+        PlaNetClothPickConfig(device="cpu", **bad)
+
+
+def _head_says(policy, nc: float):
+    """Make the NC head predict `nc` for every state and no mis-pick: no action gains anything."""
+    last = policy.model.head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([nc, -20.0]))
+    return policy
+
+
+def test_stop_rule_stops_on_flat_cloth_only(env):
+    obs, _ = env.reset(seed=4)
+    batch = observation_to_lerobot(obs)
+    flat = _head_says(_policy(head="nc", stop_gain=0.005, stop_nc=0.9).eval(), 0.99)
+    action = flat.select_action(batch)
+    assert flat.stopped
+    mask = torch.from_numpy(obs["mask"])
+    col, row = (int((action[0, i] + 1) * 32) for i in (0, 1))
+    assert not bool(mask[row, col]) and torch.equal(action[0, :2], action[0, 2:])  # a no-op off the cloth
+    crumpled = _head_says(_policy(head="nc", stop_gain=0.005, stop_nc=0.9).eval(), 0.5)
+    crumpled.select_action(batch)
+    assert not crumpled.stopped  # predicted NC below stop_nc: keep working
+    off = _head_says(_policy(head="nc").eval(), 0.99)
+    off.select_action(batch)
+    assert not off.stopped  # the rule is off by default
+
+
+def test_a_stop_ends_the_episode_and_is_no_mispick(tmp_path):
+    policy = _head_says(_policy(head="nc"), 0.99)
+    policy.save_pretrained(tmp_path / "m")
+    result = evaluate(str(tmp_path / "m"), episodes=2, steps=3, overrides={"stop_gain": 0.005, "stop_nc": 0.0})
+    for e in result["episodes"]:
+        assert e["stop"] == 0 and e["actions"] == [] and e["mispick"] == []
+        assert e["nc"] == [e["nc"][0]] * 4  # the cloth is left alone
+    assert result["summary"]["all"]["stop_rate"] == 1.0 and result["summary"]["all"]["mispick_rate"] == 0.0
+    with pytest.raises(ValueError, match="stop_nc=2"):
+        evaluate(str(tmp_path / "m"), episodes=1, steps=1, overrides={"stop_gain": 0.005, "stop_nc": 2})

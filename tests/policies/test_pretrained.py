@@ -1,0 +1,51 @@
+"""The shipped model: `pretrained:` names, its card, and its stop rule on flat and crumpled cloth."""
+
+import json
+
+import numpy as np
+import pytest
+
+from clothflat.cli import main
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.env import load_states
+from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+from clothflat.policies.pretrained import SHIPPED_DIR, resolve_pretrained, shipped_models
+
+
+def test_pretrained_names_resolve_to_loadable_folders():
+    assert "cpu-small" in shipped_models()
+    folder = resolve_pretrained("pretrained:cpu-small")
+    assert folder == SHIPPED_DIR / "cpu-small" and (folder / "model.safetensors").is_file()
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 25 * 2**20
+    policy = PlaNetClothPickPolicy.from_pretrained(folder)
+    assert policy.config.head == "nc" and policy.config.stop_gain is not None
+    card = (folder / "README.md").read_text()
+    for fact in ("dataset sha256", "training command", "seed", "commit", "## Results: eval bank", "## Results: held-out"):
+        assert fact in card, fact
+
+
+def test_unknown_pretrained_name_is_refused_with_the_list(capsys):
+    with pytest.raises(ValueError, match="shipped: .*cpu-small"):
+        resolve_pretrained("pretrained:nope")
+    assert main(["eval", "--policy", "pretrained:nope", "--out", "unused"]) == 2
+    assert "no shipped model named 'nope'" in capsys.readouterr().err
+
+
+def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
+    policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
+    bank = load_states("eval")
+    flat_obs, info = env.reset(options={"state": bank[int(np.argmax(bank.initial_nc))]})  # the flattest state
+    assert info["nc"] > 0.97
+    policy.reset()
+    policy.select_action(observation_to_lerobot(flat_obs))
+    assert policy.stopped
+    crumpled = int(np.flatnonzero(bank.tier == 4)[0])
+    obs, info = env.reset(options={"state": bank[crumpled]})
+    policy.reset()
+    policy.select_action(observation_to_lerobot(obs))
+    assert info["nc"] < 0.35 and not policy.stopped
+
+
+def test_card_config_is_valid_json_with_the_acting_settings():
+    config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
+    assert config["type"] == "planet_clothpick" and 0 <= config["stop_nc"] <= 1
