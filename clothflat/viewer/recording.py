@@ -10,13 +10,25 @@ import rerun.blueprint as rrb
 
 IMAGE_KEYS = ("rgb", "depth", "mask")
 
+TABLE_DEPTH = 1.0  # metres from the camera to the table (as planet_clothpick's world model assumes)
+HEIGHT_RANGE = (0.0, 0.03)  # metres above the table the depth view's colour map spans: the cloth's heights
+HEIGHT_COLORMAP = rr.components.Colormap.Viridis
+TABLE, CLOTH = 0, 1  # mask class ids
+MASK_CLASSES = rr.AnnotationContext([
+    rr.AnnotationInfo(id=TABLE, label="table", color=(70, 70, 80)),
+    rr.AnnotationInfo(id=CLOTH, label="cloth", color=(255, 150, 30)),
+])
+VIEW_NAMES = {"rgb": "rgb", "depth": "depth: cloth height 0-3 cm (viridis)",
+              "mask": "mask: cloth (orange), table (grey)"}
+
 
 def blueprint(model_keys: tuple[str, ...] = ()) -> rrb.Blueprint:
     """Images side by side over the NC / NI / reward plots, episode info at the side; model rows below."""
-    images = rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/images/{k}", name=k) for k in IMAGE_KEYS))
+    images = rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/images/{k}", name=VIEW_NAMES[k]) for k in IMAGE_KEYS))
     rows: list = [images, rrb.TimeSeriesView(origin="/plots", name="NC, NI, reward")]
     for key in model_keys:
-        rows.append(rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/model/{key}/{part}", name=f"{key}: {part}")
+        rows.append(rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/model/{key}/{part}",
+                                                       name=f"{VIEW_NAMES.get(key, key)}: {part}")
                                      for part in ("truth", "posterior", "prior"))))
     return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*rows), rrb.TextDocumentView(origin="/info", name="episode"),
                                         column_shares=[4, 1]), collapse_panels=True)
@@ -32,6 +44,19 @@ def open_recording(name: str, save: str | Path | None, model_keys: tuple[str, ..
     return rec
 
 
+def height_image(depth: np.ndarray) -> rr.DepthImage:
+    """Depth (H, W) or (H, W, 1) in metres from the camera as the cloth's height above the table, colour-mapped
+    over HEIGHT_RANGE: the camera distance varies by millimetres over the image, so it would show one colour."""
+    height = TABLE_DEPTH - np.asarray(depth, dtype=np.float32).reshape(np.shape(depth)[:2])
+    return rr.DepthImage(height, meter=1.0, colormap=HEIGHT_COLORMAP, depth_range=HEIGHT_RANGE)
+
+
+def mask_image(mask: np.ndarray) -> rr.SegmentationImage:
+    """A cloth mask (H, W) or (H, W, 1), boolean or a cloth probability, as class ids TABLE / CLOTH."""
+    mask = np.asarray(mask).reshape(np.shape(mask)[:2])
+    return rr.SegmentationImage((mask > 0.5).astype(np.uint8), opacity=1.0)
+
+
 def to_pixels(points: np.ndarray, size: int) -> np.ndarray:
     """Pixel-space points (..., 2) in [-1, 1] to image coordinates (col, row)."""
     return (np.asarray(points, dtype=np.float64) + 1) * size / 2
@@ -44,15 +69,16 @@ def log_episode(rec: rr.RecordingStream, episode: dict, info_text: str) -> None:
     (T, 4), `nc` and `ni` (T+1,), `reward` and `mispick` (T,).
     """
     rec.log("info", rr.TextDocument(info_text, media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log("/", MASK_CLASSES, static=True)  # the mask classes of every segmentation image below
     size = episode["rgb"].shape[1]
     steps = len(episode["nc"])
     for t in range(steps):
         rec.set_time("step", sequence=t)
         rec.log("images/rgb", rr.Image(episode["rgb"][t]))
         if "depth" in episode:
-            rec.log("images/depth", rr.DepthImage(episode["depth"][t][..., 0], meter=1.0))
+            rec.log("images/depth", height_image(episode["depth"][t]))
         if "mask" in episode:
-            rec.log("images/mask", rr.SegmentationImage(np.asarray(episode["mask"][t], dtype=np.uint8)))
+            rec.log("images/mask", mask_image(episode["mask"][t]))
         rec.log("plots/nc", rr.Scalars(float(episode["nc"][t])))
         rec.log("plots/ni", rr.Scalars(float(episode["ni"][t])))
         if t < len(episode["action"]):
@@ -90,7 +116,7 @@ def log_cem(rec: rr.RecordingStream, samples: np.ndarray, elites: np.ndarray, pl
 
 def _image(key: str, value: np.ndarray):
     if key == "depth":
-        return rr.DepthImage(np.asarray(value, dtype=np.float32)[..., 0], meter=1.0)
+        return height_image(value)
     if key == "mask":
-        return rr.Image((np.clip(np.asarray(value), 0, 1) * 255).astype(np.uint8))
+        return mask_image(value)  # a predicted cloth probability is shown as cloth where it is over 0.5
     return rr.Image(np.clip(np.asarray(value), 0, 255).astype(np.uint8))

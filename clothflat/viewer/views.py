@@ -86,10 +86,12 @@ def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str |
     images = {k: torch.from_numpy(_model_scale(k, episode[k]))[None] for k in model.inputs}
     actions = torch.from_numpy(np.concatenate([episode["action"], np.zeros((1, 4), np.float32)]))[None]
     with torch.no_grad():
-        post, _ = model.transition.observe(model.encode(images), actions, sample=False)
+        encoded = model.encode(images)
+        post, _ = model.observe(encoded, actions, sample=False)
         posterior = model.decode(post)
         first = [getattr(post, f)[:, 0] for f in ("h", "z")]
-        rolled = model.transition.imagine(*first, actions[:, :-1], sample=False)
+        # open loop from frame 0; action-local features, if any, are read from the recorded frames
+        rolled = model.transition.imagine(*first, model.action_input(actions, encoded)[:, :-1], sample=False)
         prior = model.decode(rolled)
 
     def to_view(key, x):

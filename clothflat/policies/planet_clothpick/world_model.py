@@ -64,10 +64,6 @@ class Encoded:
     embed: torch.Tensor
     maps: list[torch.Tensor]
 
-    def frame(self, t: int) -> Encoded:
-        """Frame t alone, as a batch (B, 1, ...)."""
-        return Encoded(self.embed[:, t:t + 1], [m[:, t:t + 1] for m in self.maps])
-
 
 class WorldModel(nn.Module):
     """Encoder of the input keys, RSSM, decoders of the output keys, and a reward or next-NC head.
