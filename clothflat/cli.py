@@ -211,7 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_dataset_augment)
 
-    train = sub.add_parser("train", help="train planet_clothpick: LeRobot-style --name=value flags",
+    train = sub.add_parser("train", help="train any registered policy type (default planet_clothpick), "
+                           "LeRobot-style --name=value flags",
                            description="e.g. clothflat train --policy.type=planet_clothpick --dataset.root=DIR "
                            "--steps=1000 --batch_size=16 --policy.device=cpu [--config_path=policies/cpu-small.json]")
     train.set_defaults(func=_train, passthrough=True)

@@ -20,6 +20,7 @@ from table import print_table
 
 from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
 from clothflat.training.train import make_policy
 
 PRESETS = {
@@ -57,7 +58,7 @@ def main() -> None:
     rows = []
     for name, (fields, batch, length) in PRESETS.items():
         for amp in (False, True):
-            policy = make_policy({**fields, "use_amp": amp, "sequence_length": length}, "cpu")
+            policy = make_policy(PlaNetClothPickConfig(**{**fields, "use_amp": amp, "sequence_length": length}), "cpu")
             s = time_updates(policy, random_batch(batch, length), args.updates, amp)
             rows.append((name, "bf16" if amp else "fp32", f"{1 / s:.3f} updates/s ({s:.2f} s each)"))
     fields, batch, length = PRESETS["cpu-small"]
@@ -78,7 +79,7 @@ def main() -> None:
     t0 = time.perf_counter()
     [ds[int(i)] for i in rng.integers(len(ds), size=batch)]
     naive = time.perf_counter() - t0
-    policy = make_policy({**fields, "sequence_length": length}, "cpu")
+    policy = make_policy(PlaNetClothPickConfig(**{**fields, "sequence_length": length}), "cpu")
     model = time_updates(policy, cache_batch(cache, batch, length, rng, keys), args.updates, True)
     rows.append(("loader, cpu-small batch", "decoded cache", f"{ours * 1000:.1f} ms per batch"))
     rows.append(("loader, cpu-small batch", "stock LeRobotDataset per item", f"{naive * 1000:.0f} ms per batch"))

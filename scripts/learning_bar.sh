@@ -15,6 +15,7 @@ stop="stop_gain=0.005 stop_nc=0.9"
 mkdir -p "$out"
 [ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 
+python -c "from clothflat.data.cache import build_cache; build_cache('$data')"  # once, not by both runs at once
 declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true")
 for run in cpu-small cpu-small-local; do
   [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \

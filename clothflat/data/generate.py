@@ -31,6 +31,7 @@ from clothflat.data.merge import merge_shards
 from clothflat.data.recipe import EpisodeSpec, Recipe, parse_recipe
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
+from clothflat.threads import share_cores
 
 PLAN_FILE = "plan.json"
 _worker_env: dict = {}
@@ -129,6 +130,7 @@ def _build_shard_into(recipe_dict: dict, shard: int, shards_dir: str, queue=None
 
 def _build_shard_bytes(recipe_dict: dict, shard: int) -> bytes:
     """Ray worker: build a shard in local scratch space and return it as a tar archive."""
+    share_cores()  # torch threads = this Ray task's CPUs
     recipe = parse_recipe(recipe_dict)
     with tempfile.TemporaryDirectory() as scratch:
         root = build_shard(recipe, shard, Path(scratch) / "shard")
@@ -199,7 +201,7 @@ class _BarQueue:
 
 def _run_local(recipe: Recipe, todo: list[int], shards_dir: Path, workers: int, bar) -> None:
     ctx = mp.get_context("spawn")
-    with ctx.Manager() as manager, ctx.Pool(workers) as pool:
+    with ctx.Manager() as manager, ctx.Pool(workers, initializer=share_cores, initargs=(workers,)) as pool:
         queue = manager.Queue()
         pending = [pool.apply_async(_build_shard_into, (recipe.to_dict(), k, str(shards_dir), queue)) for k in todo]
         while pending:

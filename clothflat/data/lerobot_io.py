@@ -42,7 +42,9 @@ def quiet_library_progress():
     datasets.utils.disable_progress_bars()
     try:
         silent = SimpleNamespace(tqdm=lambda iterable=None, **_: iterable)
-        with mock.patch("lerobot.datasets.aggregate.tqdm", silent):
+        # LeRobot's own SuppressProgressBars re-enables the bars on exit: keep them off inside the block
+        with mock.patch("lerobot.datasets.aggregate.tqdm", silent), \
+                mock.patch("datasets.utils.logging.enable_progress_bar", lambda: None):
             yield
     finally:
         if was_enabled:

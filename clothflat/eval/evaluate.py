@@ -10,6 +10,7 @@ import numpy as np
 from clothflat.env import load_states
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
+from clothflat.threads import share_cores
 
 
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
@@ -34,7 +35,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     elif backend == "local" and workers > 1:
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(len(args)) as pool:
+        with mp.get_context("spawn").Pool(len(args), initializer=share_cores, initargs=(len(args),)) as pool:
             parts = pool.starmap(run_episodes, args)
     elif backend == "local":
         parts = [run_episodes(*args[0])]

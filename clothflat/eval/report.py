@@ -47,23 +47,24 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
     """One row per result for one group ('all' or 'tier N'), then the do-nothing reference row (the
     initial NC of the first result's episodes), then the paper's rows if asked."""
     steps = [s for s in REPORT_STEPS if f"nc@{s}" in results[0]["summary"][group]]
-    head = "| policy | eps | NC0 | " + " | ".join(f"NC / NI @{s}" for s in steps) + \
-        " | success | mis-pick | stopped | s/action (p95) | params |"
-    lines = [head, "|" + "---|" * (8 + len(steps))]
+    cells = ["policy", "eps", "NC0", *(f"NC / NI @{s}" for s in steps), "success", "mis-pick", "stopped",
+             "s/action (p95)", "params"]
+    lines = ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
     for r in results:
         g = r["summary"][group]
-        cells = " | ".join(f"{g[f'nc@{s}'][0]:.2f}±{g[f'nc@{s}'][1]:.2f} / {g[f'ni@{s}'][0]:.2f}±{g[f'ni@{s}'][1]:.2f}"
-                           for s in steps)
-        lines.append(f"| {r['label']} | {g['episodes']} | {g['initial_nc']:.2f} | {cells} | {g['success']:.2f} | "
-                     f"{g['mispick_rate']:.2f} | {g.get('stop_rate', 0.0):.2f} | {g['s_per_action_mean']:.3f} ({g['s_per_action_p95']:.3f}) | "
+        at = "".join(f"{g[f'nc@{s}'][0]:.2f}±{g[f'nc@{s}'][1]:.2f} / {g[f'ni@{s}'][0]:.2f}±{g[f'ni@{s}'][1]:.2f} | "
+                     for s in steps)
+        lines.append(f"| {r['label']} | {g['episodes']} | {g['initial_nc']:.2f} | {at}{g['success']:.2f} | "
+                     f"{g['mispick_rate']:.2f} | {g.get('stop_rate', 0.0):.2f} | "
+                     f"{g['s_per_action_mean']:.3f} ({g['s_per_action_p95']:.3f}) | "
                      f"{r.get('transition_parameters') or '-'} |")
     start = np.array([e["nc"][0] for e in _group_episodes(results[0], group)])
-    still = " | ".join(f"{start.mean():.2f}±{start.std():.2f} / 0.00±0.00" for _ in steps)
-    lines.append(f"| do nothing (initial NC) | {len(start)} | {start.mean():.2f} | {still} | - | - | - | - | - |")
+    still = "".join(f"{start.mean():.2f}±{start.std():.2f} / 0.00±0.00 | " for _ in steps)
+    lines.append(f"| do nothing (initial NC) | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
     if paper and group == "all":
-        for name, cells in PAPER_ROWS.items():
-            vals = " | ".join(f"{nc:.2f} / {ni:.2f}" for (nc, ni), s in zip(cells, REPORT_STEPS) if s in steps)
-            lines.append(f"| {name} (reported) | 57 | - | {vals} | - | - | - | - | - |")
+        for name, reported in PAPER_ROWS.items():
+            vals = "".join(f"{nc:.2f} / {ni:.2f} | " for (nc, ni), s in zip(reported, REPORT_STEPS) if s in steps)
+            lines.append(f"| {name} (reported) | 57 | - | {vals}- | - | - | - | - |")
     return "\n".join(lines)
 
 

@@ -13,6 +13,7 @@ from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
 from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
+from clothflat.threads import share_cores
 
 NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
 
@@ -112,6 +113,7 @@ def select_states(bank, episodes: int | None) -> list[int]:
 def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: int, device: str,
                  overrides: dict, label: str | None = None) -> list[dict]:
     """Worker: one env and one actor for a list of bank indices; `label` names its progress bar."""
+    share_cores()  # in a Ray task: torch threads = the task's CPUs (a no-op elsewhere)
     bank = load_states(states)
     env = ClothFlattenEnv()
     try:

@@ -1,17 +1,29 @@
-"""LeRobot-style `--group.field=value` flags for `clothflat train`."""
+"""LeRobot-style `--group.field=value` flags for `clothflat train`, parsed with draccus as LeRobot does:
+`--policy.type` picks any registered policy config (PreTrainedConfig.register_subclass; planet_clothpick when
+none is named) and `--config_path=FILE.json` loads defaults that the flags then override."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
-import typing
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import draccus
+from draccus.utils import DecodingError, DraccusException
+from lerobot.configs.policies import PreTrainedConfig
+
+import clothflat.policies  # noqa: F401  registers planet_clothpick (and clothflat's other policies) with LeRobot
+
+DEFAULT_POLICY = "planet_clothpick"
+DEFAULT_DEVICE = "cpu"  # LeRobot would pick the best available device; clothflat trains on the CPU unless told
 
 
 @dataclass
 class TrainConfig:
-    """What `clothflat train` runs; `policy` holds PlaNetClothPickConfig fields."""
+    """What `clothflat train` runs; `policy` is the registered policy config that `--policy.type` chose."""
 
     dataset_root: str = ""
     output_dir: str = "outputs/train"
@@ -24,63 +36,99 @@ class TrainConfig:
     eval_episodes: int = 4
     resume: bool = False
     time_budget_s: float = 0.0  # > 0: stop (and save) once training has run this long
-    policy: dict = field(default_factory=dict)
+    policy: PreTrainedConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.policy is None:  # built in code without flags: the default policy type, on the CPU
+            self.policy = PreTrainedConfig.get_choice_class(DEFAULT_POLICY)(device=DEFAULT_DEVICE)
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields, the policy config with its `type` (draccus's encoding)."""
+        return {**{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "policy"},
+                "policy": {"type": self.policy.type, **draccus.encode(self.policy)} if self.policy else None}
 
 
-_ALIASES = {"dataset.root": "dataset_root", "job_name": None, "wandb.enable": None, "dataset.repo_id": None}
+@dataclass
+class _Dataset:
+    root: str = ""
+    repo_id: str | None = None  # accepted for LeRobot's command lines; the data is read from `root`
 
 
-def _convert(value: str, kind) -> typing.Any:
-    if kind is bool or kind == "bool":
-        if value.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"expected true or false, got {value!r}")
-        return value.lower() in ("true", "1")
-    if kind is int or kind == "int":
-        return int(value)
-    if kind is float or kind == "float":
-        return float(value)
-    return value
+@dataclass
+class _Wandb:
+    enable: bool = False  # accepted for LeRobot's command lines; clothflat logs to train_log.jsonl
 
 
-def parse_train_flags(argv: list[str]) -> TrainConfig:
-    """Parse `--steps=100 --policy.type=planet_clothpick --policy.device=cpu --dataset.root=DIR ...`;
-    `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first."""
-    from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+@dataclass
+class _Flags(TrainConfig):
+    """The command line's layout: TrainConfig's fields plus LeRobot's `--dataset.*`, `--job_name`, `--wandb.*`."""
 
+    dataset: _Dataset = field(default_factory=_Dataset)
+    job_name: str | None = None
+    wandb: _Wandb = field(default_factory=_Wandb)
+    policy: PreTrainedConfig = None  # type: ignore[assignment]  # always given: parse_train_flags names a type
+
+
+def _flag_map(argv: list[str]) -> dict[str, str]:
     flags = {}
     for arg in argv:
         if not arg.startswith("--") or "=" not in arg:
             raise ValueError(f"flag {arg!r}: expected --name=value")
         key, value = arg[2:].split("=", 1)
         flags[key] = value
-    cfg = TrainConfig()
-    if "config_path" in flags:
-        data = json.loads(Path(flags.pop("config_path")).read_text())
-        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(TrainConfig)})
-        if unknown:
-            raise ValueError(f"config file: unknown field(s) {unknown}")
-        cfg = TrainConfig(**{**dataclasses.asdict(cfg), **data})
-    policy_fields = {f.name: f.type for f in dataclasses.fields(PlaNetClothPickConfig)}
-    train_fields = {f.name: f.type for f in dataclasses.fields(TrainConfig)}
-    for key, value in flags.items():
+    return flags
+
+
+def _blame(err: Exception, flags: dict[str, str], config_path: str | None) -> str:
+    """The flag (or config file entry) a draccus error is about, as `--name=value: reason`."""
+    where = f"config file {config_path}: " if config_path else ""
+    cause = err.__cause__
+    if "instantiate" in str(err) and cause is not None:  # a config's own check refused a value
+        named = [k for k in flags if re.search(rf"\b{re.escape(k.rsplit('.', 1)[-1])}\b", str(cause))]
+        return f"--{named[0]}={flags[named[0]]}: {cause}" if named else f"{where}{err} {cause}"
+    if isinstance(err, DecodingError):
+        path = [str(p) for p in err.key_path]
+        inner = re.findall(r"`(\w+)`", err.message)  # a nested field named in the message (`deter`: ...)
+        if inner and (not path or inner[0] != path[-1]):
+            path.append(inner[0])
+        for depth in range(len(path), 0, -1):
+            key = ".".join(path[:depth])
+            if key in flags:
+                return f"--{key}={flags[key]}: {err.message.strip()}"
+        return f"{where}{'.'.join(path) + ': ' if path else ''}{err.message.strip()}"
+    if getattr(err, "argument_name", None):  # argparse: an invalid --policy.type choice
+        key = err.argument_name.lstrip("-")
+        return f"--{key}={flags.get(key, '')}: {err.message}"
+    unknown = re.match(r"unrecognized arguments: (.*)", str(err))
+    if unknown:
+        return f"{unknown.group(1)}: unknown flag"
+    return str(err)
+
+
+def parse_train_flags(argv: list[str]) -> TrainConfig:
+    """Parse `--steps=100 --policy.type=planet_clothpick --policy.device=cpu --dataset.root=DIR ...`;
+    `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first.
+    Any registered policy type trains; errors are ValueErrors that name the flag and its value."""
+    flags = _flag_map(argv)
+    config_path = flags.get("config_path")
+    file_policy: dict = {}
+    if config_path:
         try:
-            if key == "policy.type":
-                if value != "planet_clothpick":
-                    raise ValueError(f"only planet_clothpick trains here, got {value!r}")
-            elif key.startswith("policy."):
-                name = key.removeprefix("policy.")
-                if name not in policy_fields:
-                    raise ValueError("not a planet_clothpick config field")
-                cfg.policy[name] = _convert(value, policy_fields[name])
-            elif key in _ALIASES:
-                if _ALIASES[key]:
-                    setattr(cfg, _ALIASES[key], value)
-            elif key in train_fields and key != "policy":
-                setattr(cfg, key, _convert(value, train_fields[key]))
-            else:
-                raise ValueError("unknown flag")
-        except ValueError as err:
-            raise ValueError(f"--{key}={value}: {err}") from None
-    if not cfg.dataset_root:
+            data = json.loads(Path(config_path).read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise ValueError(f"--config_path={config_path}: {err}") from None
+        file_policy = data.get("policy") or {} if isinstance(data, dict) else {}
+    args = list(argv)
+    if "policy.type" not in flags and "type" not in file_policy:
+        args.append(f"--policy.type={DEFAULT_POLICY}")
+    if "policy.device" not in flags and "device" not in file_policy:
+        args.append(f"--policy.device={DEFAULT_DEVICE}")
+    try:
+        parsed = draccus.parse(_Flags, args=args, exit_on_error=False)
+    except (DraccusException, argparse.ArgumentError, ValueError, TypeError) as err:
+        raise ValueError(_blame(err, flags, config_path)) from None
+    root = parsed.dataset.root or parsed.dataset_root
+    if not root:
         raise ValueError("--dataset.root=DIR is required")
-    return cfg
+    return TrainConfig(**{f.name: getattr(parsed, f.name) for f in dataclasses.fields(TrainConfig)
+                          if f.name not in ("dataset_root",)}, dataset_root=root)

@@ -29,11 +29,12 @@ def train_split(root: Path) -> np.ndarray | None:
     return np.arange(lo, hi)
 
 
-def make_policy(policy_fields: dict, device: str):
-    from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+def make_policy(config, device: str):
+    """A fresh policy of the registered type `config.type` (any `--policy.type`), on `device`."""
+    from lerobot.policies.factory import get_policy_class
 
-    config = PlaNetClothPickConfig(**{**policy_fields, "device": device})
-    return PlaNetClothPickPolicy(config).to(device)
+    config.device = device
+    return get_policy_class(config.type)(config).to(device)
 
 
 def _step_seed(seed: int, step: int) -> int:
@@ -45,16 +46,14 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -
     (optimizer, step); `checkpoints/last` points at the newest."""
     from lerobot.optim.optimizers import save_optimizer_state
 
-    from clothflat.policies.planet_clothpick.processor_planet_clothpick import (
-        make_planet_clothpick_pre_post_processors,
-    )
+    from lerobot.policies.factory import make_pre_post_processors
 
     ckpt = out / CHECKPOINTS / f"{step:06d}"
     tmp = ckpt.with_name(ckpt.name + ".tmp")
     policy.save_pretrained(tmp / "pretrained_model")
-    for processor in make_planet_clothpick_pre_post_processors(policy.config):
+    for processor in make_pre_post_processors(policy.config):  # the type's make_<type>_pre_post_processors
         processor.save_pretrained(tmp / "pretrained_model")
-    (tmp / "pretrained_model" / "train_config.json").write_text(json.dumps(cfg.__dict__, indent=2, default=str))
+    (tmp / "pretrained_model" / "train_config.json").write_text(json.dumps(cfg.to_dict(), indent=2, default=str))
     (tmp / "training_state").mkdir(parents=True, exist_ok=True)
     save_optimizer_state(optimizer, tmp / "training_state")
     (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
@@ -73,18 +72,17 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -
 def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
     """Train and return the output folder; `evaluate(policy, step) -> dict` runs every `eval_freq`."""
     from lerobot.optim.optimizers import load_optimizer_state
-
-    from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+    from lerobot.policies.factory import get_policy_class
 
     root = Path(cfg.dataset_root)
     out = Path(cfg.output_dir)
-    device = device or cfg.policy.get("device") or "cpu"
+    device = device or cfg.policy.device or "cpu"
     last = out / CHECKPOINTS / "last"
     start = 0
     if cfg.resume:
         if not last.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {last}")
-        policy = PlaNetClothPickPolicy.from_pretrained(last / "pretrained_model").to(device)
+        policy = get_policy_class(cfg.policy.type).from_pretrained(last / "pretrained_model").to(device)
         start = json.loads((last / "training_state" / "training_step.json").read_text())["step"]
     else:
         if last.exists():

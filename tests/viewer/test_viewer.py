@@ -74,3 +74,40 @@ def test_model_view_shows_reconstructions_predictions_and_cem(dataset, recipe, t
         assert rows[f"/model/{key}/prior"] == frames - 1  # open-loop predictions from the first state
     assert rows["/images/rgb/cem/candidates"] == 1 and rows["/images/rgb/cem/elites"] == 1
     verify(out)
+
+
+def logged(path, entity: str, component: str):
+    """Every row's values of one component of `entity`, flattened, read back from the recording."""
+    import numpy as np
+    import rerun.chunk as chunk
+
+    values = []
+    for c in chunk.RrdReader(str(path)).store().stream():
+        batch = c.to_record_batch()
+        if c.entity_path == entity and component in batch.schema.names:
+            column = batch.column(component)
+            values.append(column.to_pylist() if not component.endswith(":buffer") else
+                          np.asarray(column.flatten().flatten().to_numpy(zero_copy_only=False)))
+    assert values, f"no {component} at {entity}"
+    return values
+
+
+def test_depth_view_shows_the_cloth_height_and_the_mask_its_classes(dataset, tmp_path):
+    import numpy as np
+
+    from clothflat.policies.planet_clothpick.world_model import TABLE_DEPTH
+    from clothflat.viewer import recording
+
+    assert recording.TABLE_DEPTH == TABLE_DEPTH  # heights as the world model reads depth
+    out = tmp_path / "ep.rrd"
+    assert main(["view", "dataset", str(dataset), "--episode", "0", "--save", str(out)]) == 0
+    height = np.concatenate(logged(out, "/images/depth", "DepthImage:buffer")).view(np.float32)
+    lo, hi = recording.HEIGHT_RANGE
+    assert np.median(height) == pytest.approx(0.0, abs=1e-3)  # the table, at the bottom of the colour map
+    assert 0.002 < height.max() < 0.06 and hi >= np.percentile(height, 99) > lo  # the cloth, within its range
+    first = {k: logged(out, "/images/depth", f"DepthImage:{k}")[0][0] for k in ("depth_range", "colormap")}
+    assert first["depth_range"] == [pytest.approx([lo, hi])] and first["colormap"] == [recording.HEIGHT_COLORMAP.value]
+    mask = np.concatenate(logged(out, "/images/mask", "SegmentationImage:buffer"))
+    assert set(np.unique(mask)) == {recording.TABLE, recording.CLOTH}
+    context = logged(out, "/", "AnnotationContext:context")[0][0][0]
+    assert {(c["class_id"], c["class_description"]["info"]["label"]) for c in context} == {(0, "table"), (1, "cloth")}

@@ -1,0 +1,64 @@
+"""`clothflat train`'s flags, parsed with draccus: any registered policy type, presets, errors that name the flag."""
+
+import json
+
+import pytest
+from lerobot.configs.policies import PreTrainedConfig
+
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+from clothflat.training.flags import TrainConfig, parse_train_flags
+
+
+def test_defaults_to_planet_clothpick_on_the_cpu():
+    cfg = parse_train_flags(["--dataset.root=d", "--steps=7", "--policy.deter=32", "--resume=true"])
+    assert isinstance(cfg, TrainConfig) and isinstance(cfg.policy, PlaNetClothPickConfig)
+    assert (cfg.dataset_root, cfg.steps, cfg.resume, cfg.policy.deter, cfg.policy.device) == ("d", 7, True, 32, "cpu")
+    assert isinstance(TrainConfig().policy, PlaNetClothPickConfig)
+
+
+def test_any_registered_policy_type_is_chosen_by_its_name():
+    assert "act" in PreTrainedConfig.get_known_choices()
+    cfg = parse_train_flags(["--dataset.root=d", "--policy.type=act", "--policy.chunk_size=5",
+                             "--policy.n_action_steps=5"])
+    assert cfg.policy.type == "act" and cfg.policy.chunk_size == 5
+    with pytest.raises(ValueError, match="--policy.type=nope.*planet_clothpick"):
+        parse_train_flags(["--dataset.root=d", "--policy.type=nope"])
+
+
+def test_config_path_presets_load_and_flags_override_them():
+    cfg = parse_train_flags(["--config_path=policies/cpu-small.json", "--dataset.root=d", "--steps=5",
+                             "--policy.embedding=256"])
+    preset = json.load(open("policies/cpu-small.json"))
+    assert cfg.batch_size == preset["batch_size"] and cfg.steps == 5
+    assert cfg.policy.type == "planet_clothpick" and cfg.policy.embedding == 256
+    assert cfg.policy.population == preset["policy"]["population"] and cfg.policy.head == preset["policy"]["head"]
+    record = cfg.to_dict()
+    assert record["policy"]["type"] == "planet_clothpick" and json.dumps(record)
+
+
+def test_lerobot_flags_are_accepted():
+    cfg = parse_train_flags(["--dataset.root=d", "--dataset.repo_id=x/y", "--job_name=j", "--wandb.enable=false"])
+    assert cfg.dataset_root == "d"
+
+
+@pytest.mark.parametrize("flag, message", [
+    ("--policy.bogus=1", r"--policy\.bogus=1: unknown flag"),
+    ("--bogus=2", r"--bogus=2: unknown flag"),
+    ("--steps=many", r"--steps=many: .*int"),
+    ("--resume=maybe", r"--resume=maybe: .*bool"),
+    ("--policy.deter=x", r"--policy\.deter=x: .*int"),
+    ("--policy.mask_source=sky", r"--policy\.mask_source=sky: .*mask_source"),
+    ("steps=3", r"expected --name=value"),
+])
+def test_errors_name_the_flag_and_value(flag, message):
+    with pytest.raises(ValueError, match=message):
+        parse_train_flags(["--dataset.root=d", flag])
+
+
+def test_config_file_errors_name_the_file(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"steps": 3, "bogus": 1}))
+    with pytest.raises(ValueError, match=f"config file {bad}.*bogus"):
+        parse_train_flags(["--dataset.root=d", f"--config_path={bad}"])
+    with pytest.raises(ValueError, match="dataset.root"):
+        parse_train_flags(["--steps=3"])
