@@ -1,8 +1,12 @@
-"""The `clothflat` command: thin argument parsing over library functions."""
+"""The `clothflat` command: thin argument parsing over library functions.
+
+Each subcommand imports its library module when it runs (a measured start-up cost: torch, lerobot and
+mujoco take seconds to import, and `clothflat --help`, `--version` or `states info` need none of them)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -93,13 +97,11 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
 
 
 def _planner_overrides(values: list[str]) -> dict:
-    import json as _json
-
     out = {}
     for item in values or []:
         key, _, raw = item.partition("=")
         try:
-            out[key] = _json.loads(raw)
+            out[key] = json.loads(raw)
         except ValueError:
             out[key] = raw
     return out
@@ -146,8 +148,6 @@ def _view(args: argparse.Namespace) -> None:
 
 
 def _diagnose(args: argparse.Namespace) -> None:
-    import json as _json
-
     from clothflat.eval.runner import make_actor
     from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
 
@@ -155,7 +155,7 @@ def _diagnose(args: argparse.Namespace) -> None:
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
     print(format_diagnosis(result))
     if args.out:
-        Path(args.out).write_text(_json.dumps(result, indent=1))
+        Path(args.out).write_text(json.dumps(result, indent=1))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from clothflat.data.hub import dataset_digest
@@ -69,8 +70,6 @@ class SequenceCache:
 
 def build_cache(root: str | Path, folder: str | Path | None = None, progress: bool = True) -> SequenceCache:
     """Decode the dataset at `root` into `folder` (default `root/.cache/sequence-<digest>`), once."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     root = Path(root)
     meta = json.loads((root / CLOTHFLAT_META).read_text())
     digest = dataset_digest(root)[:16]

@@ -7,6 +7,8 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from clothflat.data.lerobot_io import CLOTHFLAT_META, VIDEO_BACKEND, read_episode_table
 from clothflat.data.recipe import parse_recipe
@@ -16,9 +18,6 @@ NUMERIC_COLUMNS = ("action", "next.reward", "observation.nc")
 
 def check_dataset(root: str | Path) -> dict:
     """Inspect a clothflat dataset; returns a report with a list of `problems` (empty when healthy)."""
-    import pyarrow.parquet as pq
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     root = Path(root)
     problems: list[str] = []
     meta_path = root / CLOTHFLAT_META

@@ -217,7 +217,7 @@ def _run_local(recipe: Recipe, todo: list[int], shards_dir: Path, workers: int, 
 
 
 def _run_ray(recipe: Recipe, todo: list[int], shards_dir: Path, address: str | None, bar) -> None:
-    import ray
+    import ray  # only --backend ray needs it
 
     if not ray.is_initialized():
         ray.init(address=address, include_dashboard=False, log_to_driver=False)

@@ -14,6 +14,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from huggingface_hub import HfApi, hf_hub_download, snapshot_download
+
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import SEMVER
 
@@ -158,7 +160,7 @@ class S3Mirror:
     """A mirror in an S3 bucket (`s3://bucket/prefix`); the endpoint comes from AWS_ENDPOINT_URL if set."""
 
     def __init__(self, url: str):
-        import boto3
+        import boto3  # only s3:// mirrors need it
 
         bucket, _, prefix = url.removeprefix("s3://").partition("/")
         if not bucket:
@@ -170,7 +172,7 @@ class S3Mirror:
         return "/".join(p for p in (self.prefix, *parts) if p)
 
     def read_manifest(self, prefix: str) -> dict | None:
-        from botocore.exceptions import ClientError
+        from botocore.exceptions import ClientError  # with boto3, for s3:// only
 
         try:
             body = self.client.get_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST))["Body"].read()
@@ -208,8 +210,6 @@ def _hub_error(err: Exception) -> PublishError:
 
 
 def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
-    from huggingface_hub import HfApi
-
     api = HfApi()
     try:
         refs = api.list_repo_refs(repo_id, repo_type="dataset") if api.repo_exists(repo_id, repo_type="dataset") \
@@ -234,15 +234,11 @@ def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
 
 
 def _hub_manifest(repo_id: str, version: str) -> dict:
-    from huggingface_hub import hf_hub_download
-
     path = hf_hub_download(repo_id, MANIFEST, repo_type="dataset", revision=version)
     return json.loads(Path(path).read_text())["files"]
 
 
 def _hub_pull(repo_id: str, version: str, staging: Path) -> dict:
-    from huggingface_hub import snapshot_download
-
     try:
         snapshot_download(repo_id, repo_type="dataset", revision=version, local_dir=staging)
     except Exception as err:  # noqa: BLE001

@@ -105,7 +105,7 @@ def _image(key: str, value: np.ndarray) -> np.ndarray:
 def observation_to_lerobot(obs: dict, keys: tuple[str, ...] = ("rgb", "depth", "mask")) -> dict:
     """An env observation as LeRobot would load it from a dataset: float tensors (1, C, H, W), RGB and
     mask in [0, 1] (mask as 3 channels), depth in millimetres."""
-    import torch
+    import torch  # the dataset layout itself needs no torch; only this conversion does
 
     out = {}
     for key in keys:

@@ -152,7 +152,7 @@ def _expand(pattern: str, where: str, registry: list[str]) -> list[str]:
 def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
     """Validate plain data into a Recipe; every error names the field."""
     if registry is None:
-        from clothflat.experts import POLICIES
+        from clothflat.experts import POLICIES  # the experts import the env: parsing a recipe alone does not
 
         registry = sorted(POLICIES)
     _require(isinstance(data, dict), "<top>", "a recipe is a mapping")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from clothflat.data.augment import transform_action, transform_image
@@ -22,8 +23,6 @@ SYMMETRIES = [(k, f) for f in (False, True) for k in range(4)]  # (0, False) is 
 def augment_dataset(root: str | Path, out: str | Path, copies: int, version: str, seed: int = 0) -> Path:
     """Write `copies` versions of every episode of `root` to `out`: the original, then copies under
     distinct random non-identity symmetries (at most 8 in all)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     root, out = Path(root), Path(out)
     if not 1 <= copies <= len(SYMMETRIES):
         raise ValueError(f"copies must be in [1, {len(SYMMETRIES)}], got {copies}")

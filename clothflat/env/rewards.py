@@ -30,7 +30,7 @@ def paper_reward(nc, next_nc, action, mispick=False):
 def _array_namespace(value, action):
     """numpy or torch, and max |action| over the last axis, for either kind of input."""
     if type(value).__module__.startswith("torch"):
-        import torch
+        import torch  # only for tensor input: the env itself needs no torch
 
         return torch, action.abs().amax(-1)
     return np, np.max(np.abs(action), axis=-1)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
 
+import clothflat
 from clothflat.env import load_states
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
@@ -17,8 +19,6 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
              workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
              label: str | None = None, overrides: dict | None = None) -> dict:
     """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) and return the result dict."""
-    import clothflat
-
     overrides = overrides or {}
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states)
@@ -26,15 +26,13 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
     args = [(policy, chunk, states, steps, seed, device, overrides, label) for chunk in chunks]
     if backend == "ray":
-        import ray
+        import ray  # optional at run time: only --backend ray needs it
 
         if not ray.is_initialized():
             ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(run_episodes)
         parts = ray.get([remote.remote(*a) for a in args])
     elif backend == "local" and workers > 1:
-        import multiprocessing as mp
-
         with mp.get_context("spawn").Pool(len(args), initializer=share_cores, initargs=(len(args),)) as pool:
             parts = pool.starmap(run_episodes, args)
     elif backend == "local":

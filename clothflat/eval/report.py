@@ -77,7 +77,7 @@ def _group_episodes(result: dict, group: str) -> list[dict]:
 
 def plot_results(results: list[dict], path: Path) -> Path:
     """NC and NI against step, one panel per tier and one for all, one line per result."""
-    import matplotlib
+    import matplotlib  # a measured start-up cost (about 0.5 s), paid only when a plot is drawn
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import torch
+from lerobot.optim.optimizers import load_optimizer_state, save_optimizer_state
+from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch
@@ -31,7 +34,6 @@ def train_split(root: Path) -> np.ndarray | None:
 
 def make_policy(config, device: str):
     """A fresh policy of the registered type `config.type` (any `--policy.type`), on `device`."""
-    from lerobot.policies.factory import get_policy_class
 
     config.device = device
     return get_policy_class(config.type)(config).to(device)
@@ -44,10 +46,6 @@ def _step_seed(seed: int, step: int) -> int:
 def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -> Path:
     """checkpoints/<step>/pretrained_model (config.json, model.safetensors, the processors) and training_state
     (optimizer, step); `checkpoints/last` points at the newest."""
-    from lerobot.optim.optimizers import save_optimizer_state
-
-    from lerobot.policies.factory import make_pre_post_processors
-
     ckpt = out / CHECKPOINTS / f"{step:06d}"
     tmp = ckpt.with_name(ckpt.name + ".tmp")
     policy.save_pretrained(tmp / "pretrained_model")
@@ -58,8 +56,6 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -
     save_optimizer_state(optimizer, tmp / "training_state")
     (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
     if ckpt.exists():
-        import shutil
-
         shutil.rmtree(ckpt)
     tmp.rename(ckpt)
     last = out / CHECKPOINTS / "last"
@@ -71,8 +67,6 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -
 
 def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
     """Train and return the output folder; `evaluate(policy, step) -> dict` runs every `eval_freq`."""
-    from lerobot.optim.optimizers import load_optimizer_state
-    from lerobot.policies.factory import get_policy_class
 
     root = Path(cfg.dataset_root)
     out = Path(cfg.output_dir)

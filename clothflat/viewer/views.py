@@ -9,8 +9,11 @@ import numpy as np
 import torch
 
 from clothflat.data.cache import build_cache
-from clothflat.data.lerobot_io import read_episode_table
+from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
+from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.env.coverage import normalised_improvement
+from clothflat.eval.runner import make_actor
+from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
 from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
 
 
@@ -39,8 +42,6 @@ def view_dataset(root: str | Path, index: int, save: str | Path | None = None) -
 
 def replay_rollout(result: dict, index: int) -> dict:
     """Re-simulate episode `index` of an eval result from its bank state and recorded actions."""
-    from clothflat.env import ClothFlattenEnv, load_states
-
     if not 0 <= index < len(result["episodes"]):
         raise ValueError(f"episode {index} is not in the result (it has {len(result['episodes'])})")
     e = result["episodes"][index]
@@ -75,10 +76,6 @@ def view_rollout(result_path: str | Path, index: int, save: str | Path | None = 
 def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log a dataset episode with the model's posterior reconstructions and open-loop prior predictions of
     every decoded key, and the CEM candidates and elites of the planning step at the first frame."""
-    from clothflat.data.lerobot_io import observation_to_lerobot
-    from clothflat.eval.runner import make_actor
-    from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH
-
     actor = make_actor(str(checkpoint), seed=0)
     policy = actor.policy
     model = policy.model
@@ -122,8 +119,6 @@ def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str |
 
 def _model_scale(key: str, images: np.ndarray) -> np.ndarray:
     """Episode images (T, H, W, C) to the model's input scale (T, C, H, W)."""
-    from clothflat.policies.planet_clothpick.world_model import to_model_images
-
     x = torch.from_numpy(np.asarray(images, dtype=np.float32))
     x = x.permute(0, 3, 1, 2) if x.ndim == 4 else x[:, None]
     if key == "rgb":

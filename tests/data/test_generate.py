@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from clothflat.data.generate import generate
-from clothflat.data.lerobot_io import SHARDS
 from clothflat.data.hub import dataset_digest
-from clothflat.data.lerobot_io import read_episode_table
+from clothflat.data.lerobot_io import SHARDS, read_episode_table
 
 
 def test_stock_lerobot_loads_every_frame_with_the_final_observation(dataset, recipe):
@@ -109,3 +108,14 @@ def test_video_storage_with_two_workers_loads_in_stock_lerobot(recipe, tmp_path)
     assert list((out / "videos").rglob("*.mp4"))
     ds = LeRobotDataset("clothflat/unit", root=out, video_backend="pyav")
     assert len(ds) == 5 * (recipe.steps + 1) and ds[0]["observation.images.rgb"].shape == (3, 64, 64)
+
+
+def test_a_generate_run_prints_no_traceback_and_no_library_bars(recipe_file, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "CLOTHFLAT_VERBOSE"}
+    run = subprocess.run([sys.executable, "-m", "clothflat.cli", "generate", str(recipe_file), "--out",
+                          str(tmp_path / "ds"), "--workers", "2"], capture_output=True, text=True, timeout=600, env=env)
+    output = run.stdout + run.stderr
+    assert run.returncode == 0, output[-3000:]
+    assert "Traceback" not in output and "torchcodec" not in output
+    assert "Map:" not in output and "Copy data and videos" not in output  # the libraries' per-shard bars
+    assert "generating unit" in output and "wrote 5 episodes" in output  # our own bar and summary

@@ -1,0 +1,33 @@
+"""One compact row per evaluation result: NC at step 10 / step 20 per tier and over all tiers, the
+mis-pick and stop rates and seconds per action, then the do-nothing row (the initial NC).
+
+    python scripts/tier_table.py outputs/levers/results/eval/*/result.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from clothflat.eval.report import load_results
+from table import print_table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", nargs="+")
+    args = parser.parse_args()
+    results = load_results(args.results)
+    groups = [g for g in results[0]["summary"] if g != "all"] + ["all"]
+    rows = []
+    for r in results:
+        s = r["summary"]
+        rows.append((r["label"], *(f"{s[g]['nc@10'][0]:.2f} / {s[g]['nc@20'][0]:.2f}" for g in groups),
+                     f"{s['all']['mispick_rate']:.2f}", f"{s['all'].get('stop_rate', 0.0):.2f}",
+                     f"{s['all']['s_per_action_mean']:.2f}"))
+    rows.append(("do nothing (initial NC)", *(f"{results[0]['summary'][g]['initial_nc']:.2f}" for g in groups),
+                 "-", "-", "-"))
+    print_table(["policy", *groups, "mis-pick", "stopped", "s/action"], rows)
+
+
+if __name__ == "__main__":
+    main()
