@@ -1,22 +1,27 @@
 """One compact row per evaluation result: NC at step 10 / step 20 per tier and over all tiers, the
-mis-pick and stop rates and seconds per action, then the do-nothing row (the initial NC).
+mis-pick and stop rates and seconds per action, then the do-nothing row (the initial NC). `--first N`
+summarises only each result's first N episodes (the first N states of the bank, spread over the tiers),
+so that results of different sizes compare on the same states.
 
-    python scripts/tier_table.py outputs/levers/results/eval/*/result.json
+    python scripts/tier_table.py outputs/levers/results/eval/*/result.json [--first 50]
 """
 
 from __future__ import annotations
 
 import argparse
 
-from clothflat.eval.report import load_results
+from clothflat.eval.report import load_results, summarise
 from table import print_table
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", nargs="+")
+    parser.add_argument("--first", type=int, help="only the first N episodes of each result")
     args = parser.parse_args()
     results = load_results(args.results)
+    if args.first:
+        results = [{**r, "summary": summarise(r["episodes"][: args.first])} for r in results]
     groups = [g for g in results[0]["summary"] if g != "all"] + ["all"]
     rows = []
     for r in results:
