@@ -82,19 +82,18 @@ def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
     nc, ni, success, mispick, seconds, actions = [info["nc"]], [info["ni"]], [info["success"]], [], [], []
     stop = None
     for step in range(steps):
-        if actor is None or stop is not None:
-            nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])
-            continue
-        t0 = time.perf_counter()
-        action = np.asarray(actor(obs, info), dtype=np.float64)
-        seconds.append(time.perf_counter() - t0)
-        if getattr(actor, "stopped", False):
-            stop = step
-            nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])
-            continue
-        obs, _, _, _, info = env.step(action)
-        nc.append(info["nc"]), ni.append(info["ni"]), success.append(info["success"])
-        mispick.append(info["mispick"]), actions.append(action.tolist())
+        if actor is not None and stop is None:
+            t0 = time.perf_counter()
+            action = np.asarray(actor(obs, info), dtype=np.float64)
+            seconds.append(time.perf_counter() - t0)
+            if getattr(actor, "stopped", False):
+                stop = step
+            else:
+                obs, _, _, _, info = env.step(action)
+                nc.append(info["nc"]), ni.append(info["ni"]), success.append(info["success"])
+                mispick.append(info["mispick"]), actions.append(action.tolist())
+                continue
+        nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])  # nothing moves
     return {"nc": nc, "ni": ni, "success": success, "mispick": mispick, "seconds": seconds, "actions": actions,
             "stop": stop}
 

@@ -196,23 +196,16 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             h, _ = t.initial(embed.shape[0], embed.device)
         return t.posterior(h, embed, sample=False)
 
-    @torch.no_grad()
-    def belief(self, batch: dict[str, Tensor], filtered: bool = False) -> RSSMState:
-        """The posterior state of an observation batch (on the model's device); see `posterior`."""
-        return self.posterior(self.encode_observation(batch), filtered)
-
-    def predicted_gain(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> Tensor:
-        """The NC head's expected coverage change of actions (N, 4): (1 - P(mis-pick)) (NC' - NC now)."""
-        out = OneStepScorer(self.model, state, encoded, None).head(actions[:, None].float()).float()
-        nc_now = self.model.head(state.features())[:, 0].float()
-        return (1 - torch.sigmoid(out[:, 1])) * (out[:, 0].clamp(0, 1) - nc_now)
-
     def should_stop(self, state: RSSMState, encoded: Encoded, action: Tensor) -> bool:
-        """The stop rule: the planned action is predicted to gain less than `stop_gain` and the predicted
-        NC of the current state is at least `stop_nc`."""
+        """The stop rule: the predicted NC of the current state is at least `stop_nc` and the planned
+        action's expected gain, (1 - P(mis-pick)) (NC' - NC now), is below `stop_gain`."""
         c = self.config
-        nc_now = float(self.model.head(state.features())[0, 0])
-        return nc_now >= c.stop_nc and float(self.predicted_gain(state, encoded, action)[0]) < c.stop_gain
+        nc_now = self.model.head(state.features())[0, 0].float()
+        if float(nc_now) < c.stop_nc:
+            return False
+        out = OneStepScorer(self.model, state, encoded, None).head(action[:, None].float())[0].float()
+        gain = (1 - torch.sigmoid(out[1])) * (out[0].clamp(0, 1) - nc_now)
+        return float(gain) < c.stop_gain
 
     def scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1) of the
