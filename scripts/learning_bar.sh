@@ -1,30 +1,40 @@
 #!/usr/bin/env bash
-# The [learning] levers at one budget: train `cpu-small` (today's recipe) and `cpu-small` with action-local
-# conditioning on `small`, in parallel, one core each, MINUTES of wall clock each; then evaluate
+# The [learning] levers at one budget: train `cpu-small` (today's recipe), the paper's configuration (reward
+# head, paper loss weights, reset belief), `cpu-small` with action-local conditioning, and action-local with
+# sibling groups and the ranking loss (on the first 1,000 episodes of `small` plus `siblings`: 60 minutes of
+# generation on 2 cores), two at a time, one core each, MINUTES of wall clock each; then evaluate
 # ClothMaskPick-MPC with and without the stop rule on the eval bank and on a held-out bank built from
 # another seed (never tuned on), the oracle and doing nothing on both, and the within-state ranking check.
 #   scripts/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
+#     [SIBLINGS=datasets/generated/siblings]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
 set -euo pipefail
 minutes="${1:-55}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/levers}"
+siblings="${4:-datasets/generated/siblings}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
 heldout="$out/heldout-s2026.npz"
 stop="stop_gain=0.005 stop_nc=0.9"
 [ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate siblings --out "$siblings" --workers 2 --resume
 mkdir -p "$out"
 [ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 
-python -c "from clothflat.data.cache import build_cache; build_cache('$data')"  # once, not by both runs at once
-declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true")
-for run in cpu-small cpu-small-local; do
+for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
+  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
+done
+declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true"
+  [paper-config]="--policy.head=reward --policy.reward_scale=1.0 --policy.prior_reward_scale=0.1 --policy.belief=reset"
+  [local-rank]="--policy.action_local=true --policy.ranking_scale=10 --max_episodes=1000 --siblings_root=$siblings
+    --sibling_groups=32")
+for run in cpu-small cpu-small-local paper-config local-rank; do
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \
     --dataset.root="$data" --output_dir="$out/$run" --policy.device=cpu --time_budget_s=$((minutes * 60)) \
     ${lever[$run]} > "$out/$run.train.log" 2>&1 &
 done
 wait
-[ -f "$out/rank_check.md" ] || python scripts/rank_check.py "$out/cpu-small/checkpoints/last" \
-  "$out/cpu-small-local/checkpoints/last" > "$out/rank_check.md"
+[ -f "$out/rank_check.md" ] || python scripts/rank_check.py "$out"/{cpu-small,cpu-small-local,paper-config,local-rank}/checkpoints/last > "$out/rank_check.md"
 
 evaluate() {  # label policy states ["KEY=VALUE ..." planner overrides]
   local label="$1" policy="$2" states="$3" extra=()
@@ -36,7 +46,10 @@ evaluate() {  # label policy states ["KEY=VALUE ..." planner overrides]
 }
 mkdir -p "$out/results"
 held="$heldout:eval" local="$out/cpu-small-local/checkpoints/last" ref="$out/cpu-small/checkpoints/last"
-jobs_list=(  # the bar's rows first: the best recipe and today's on both banks, then the single levers
+rank="$out/local-rank/checkpoints/last" paper="$out/paper-config/checkpoints/last"
+jobs_list=(  # the bar's rows first: the best recipes and the two references on both banks, then single levers
+  "eval/CMP-local-rank-stop|$rank|eval|$stop" "heldout/CMP-local-rank-stop|$rank|$held|$stop"
+  "eval/CMP-paper-config|$paper|eval|" "heldout/CMP-paper-config|$paper|$held|"
   "eval/CMP-local-stop|$local|eval|$stop" "eval/CMP-cpu-small|$ref|eval|"
   "heldout/CMP-local-stop|$local|$held|$stop" "heldout/CMP-cpu-small|$ref|$held|"
   "eval/oracle|oracle|eval|" "heldout/oracle|oracle|$held|"

@@ -111,10 +111,37 @@ def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Ge
     return to_lerobot_batch(cache.sample(batch, length, rng, episodes), keys)
 
 
+def sibling_batch(cache: SequenceCache, groups: int, rng: np.random.Generator, keys: tuple[str, ...],
+                  episodes: np.ndarray | None = None, prefix: str = "siblings.") -> dict[str, torch.Tensor]:
+    """`groups` random sibling groups of a sibling-layout dataset (clothflat.data.siblings), under `prefix`:
+    root images (G, 1, C, H, W) as `to_lerobot_batch` gives them; the candidates' `action` (G, K, 4),
+    `observation.nc` after each and `next.mispick` (G, K)."""
+    pool = np.arange(cache.num_episodes) if episodes is None else np.asarray(episodes)
+    ep = pool[rng.integers(len(pool), size=groups)]
+    k = int(cache.episode_length[ep].min()) - 1
+    if k < 1 or int(cache.episode_length[ep].max()) - 1 != k:
+        raise ValueError(f"sibling groups need one root and the same number K >= 1 of outcomes each; got episode "
+                         f"lengths {sorted(set(cache.episode_length[ep].tolist()))}")
+    start = cache.episode_start[ep]
+    outcome = (start[:, None] + np.arange(1, k + 1)[None, :]).ravel()
+    out = lerobot_images({key: np.asarray(cache.arrays[key][start])[:, None] for key in keys}, keys)
+    out["action"] = torch.from_numpy(np.asarray(cache.arrays["action"][outcome]).reshape(groups, k, 4))
+    out["observation.nc"] = torch.from_numpy(np.asarray(cache.arrays["nc"][outcome]).reshape(groups, k))
+    out["next.mispick"] = torch.from_numpy(np.asarray(cache.arrays["mispick"][outcome]).reshape(groups, k))
+    return {prefix + name: value for name, value in out.items()}
+
+
 def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
     """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm)."""
     out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
            "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
+    out.update(lerobot_images(b, keys))
+    return out
+
+
+def lerobot_images(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
+    """Cached images (B, T, H, W[, C]) of `keys` as LeRobot image features (B, T, C, H, W)."""
+    out = {}
     for key in keys:
         x = torch.from_numpy(np.ascontiguousarray(b[key]))
         if key == "rgb":

@@ -24,11 +24,12 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from clothflat.data.lerobot_io import (
-    CLOTHFLAT_META, EPISODES_META, FPS, SHARDS, VIDEO_BACKEND, dataset_features, episode_frames, policy_table,
-    quiet_library_progress, write_json,
+    CLOTHFLAT_META, EPISODES_META, FPS, SHARDS, VIDEO_BACKEND, EpisodeRecord, dataset_features, episode_frames,
+    policy_table, quiet_library_progress, write_json,
 )
 from clothflat.data.merge import merge_shards
 from clothflat.data.recipe import EpisodeSpec, Recipe, parse_recipe
+from clothflat.data.siblings import run_group, sibling_frames
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
 from clothflat.threads import share_cores
@@ -68,26 +69,30 @@ def run_episode(recipe: Recipe, spec: EpisodeSpec, bank) -> tuple[dict, dict]:
     state = start_state_index(bank, spec)
     policy = make_episode_policy(spec, env.config)
     obs, info = env.reset(options={"state": bank[state]})
-    record = {k: [obs[k]] for k in recipe.image_keys}
-    record.update(action=[], reward=[], mispick=[], nc=[info["nc"]], policy_index=[])
-    unstable = 0
+    if recipe.siblings is not None:
+        return _sibling_episode(recipe, spec, bank, state, env, policy, obs, info, names)
+    record = EpisodeRecord(recipe.image_keys, obs, info)
     for _ in range(recipe.steps):
         action = np.asarray(policy(obs, info), dtype=np.float32)
         acting = getattr(policy, "active_name", spec.policy)
         obs, reward, _, _, info = env.step(action)
-        for k in recipe.image_keys:
-            record[k].append(obs[k])
-        record["action"].append(action)
-        record["reward"].append(reward)
-        record["mispick"].append(info["mispick"])
-        record["nc"].append(info["nc"])
-        record["policy_index"].append(names.index(acting))
-        unstable += info["sim_unstable"]
-    episode = {k: np.stack(v) if k in recipe.image_keys else np.asarray(v) for k, v in record.items()}
+        record.add(obs, action, reward, info, names.index(acting))
+    episode, unstable = record.arrays(), record.unstable
     meta = {"episode_index": spec.index, "policy": spec.policy, "params": spec.params, "group": spec.group,
             "start": spec.start, "state_instance": int(bank.instance[state]), "initial_nc": float(episode["nc"][0]),
             "final_nc": float(episode["nc"][-1]), "seed": spec.seed, "split": spec.split, "sim_unstable": unstable}
     return episode, meta
+
+
+def _sibling_episode(recipe: Recipe, spec: EpisodeSpec, bank, state: int, env, policy, obs, info, names):
+    """A sibling recipe's episode: one group of candidate outcomes from a root state (clothflat.data.siblings)."""
+    rng = np.random.default_rng([spec.seed, 1])
+    group, unstable = run_group(env, policy, recipe.siblings, recipe.image_keys, obs, info, rng, names)
+    meta = {"episode_index": spec.index, "policy": spec.policy, "params": spec.params, "group": spec.group,
+            "start": spec.start, "state_instance": int(bank.instance[state]), "initial_nc": float(group["nc"][0]),
+            "final_nc": float(group["nc"][1:].max()), "seed": spec.seed, "split": spec.split,
+            "sim_unstable": unstable}
+    return group, meta
 
 
 def shard_specs(recipe: Recipe, shard: int, plan: list[EpisodeSpec] | None = None) -> list[EpisodeSpec]:
@@ -105,7 +110,9 @@ def build_shard(recipe: Recipe, shard: int, root: Path, progress=None) -> Path:
     records = []
     for spec in shard_specs(recipe, shard):
         episode, meta = run_episode(recipe, spec, bank)
-        for frame in episode_frames(episode, recipe.image_keys):
+        frames = sibling_frames(episode, recipe.image_keys) if recipe.siblings is not None \
+            else episode_frames(episode, recipe.image_keys)
+        for frame in frames:
             ds.add_frame(frame)
         with quiet_library_progress():
             ds.save_episode(parallel_encoding=False)  # workers are daemonic processes: no encoder pool of their own

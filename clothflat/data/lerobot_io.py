@@ -75,28 +75,62 @@ def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int)
     return features
 
 
+class EpisodeRecord:
+    """An episode's arrays as it is stepped: observations from the first, and per step the action, reward,
+    mis-pick, NC after it and the acting policy's index; `arrays()` stacks them (obs (T+1, ...), action (T, 4))."""
+
+    def __init__(self, image_keys: tuple[str, ...], obs: dict, info: dict):
+        self.image_keys = image_keys
+        self.lists: dict[str, list] = {k: [obs[k]] for k in image_keys}
+        self.lists.update(action=[], reward=[], mispick=[], nc=[info["nc"]], policy_index=[])
+        self.unstable = 0
+
+    def add(self, obs: dict, action: np.ndarray, reward: float, info: dict, policy_index: int) -> None:
+        for k in self.image_keys:
+            self.lists[k].append(obs[k])
+        self.lists["action"].append(action)
+        self.lists["reward"].append(reward)
+        self.lists["mispick"].append(info["mispick"])
+        self.lists["nc"].append(info["nc"])
+        self.lists["policy_index"].append(policy_index)
+        self.unstable += int(info["sim_unstable"])
+
+    def arrays(self) -> dict:
+        return {k: np.stack(v) if k in self.image_keys else np.asarray(v) for k, v in self.lists.items()}
+
+
 def episode_frames(episode: dict, image_keys: tuple[str, ...]) -> list[dict]:
     """LeRobot frames from an episode dict of stacked arrays (obs (T+1, ...), action (T, 4), ...)."""
     steps = len(episode["action"])
     frames = []
     for t in range(steps + 1):
         last = t == steps
-        frame = {IMAGE_FEATURE[k]: _image(k, episode[k][t]) for k in image_keys}
-        frame.update({
-            "action": np.zeros(4, np.float32) if last else episode["action"][t].astype(np.float32),
-            "next.reward": np.array([0.0 if last else episode["reward"][t]], np.float32),
-            "next.done": np.array([t >= steps - 1]),
-            "next.mispick": np.array([False if last else bool(episode["mispick"][t])]),
-            "observation.nc": np.array([episode["nc"][t]], np.float32),
-            "observation.is_terminal": np.array([last]),
-            "policy_index": np.array([episode["policy_index"][min(t, steps - 1)]], np.int64),
-            "task": TASK,
-        })
-        frames.append(frame)
+        frames.append(lerobot_frame(
+            {k: episode[k][t] for k in image_keys}, np.zeros(4) if last else episode["action"][t],
+            0.0 if last else episode["reward"][t], t >= steps - 1, False if last else episode["mispick"][t],
+            episode["nc"][t], last, episode["policy_index"][min(t, steps - 1)]))
     return frames
 
 
-def _image(key: str, value: np.ndarray) -> np.ndarray:
+def lerobot_frame(images: dict, action, reward: float, done: bool, mispick: bool, nc: float, terminal: bool,
+                  policy_index: int) -> dict:
+    """One frame in the layout of `dataset_features` (images as the env gives them)."""
+    frame = {IMAGE_FEATURE[k]: storage_image(k, value) for k, value in images.items()}
+    frame.update({
+        "action": np.asarray(action, np.float32),
+        "next.reward": np.array([reward], np.float32),
+        "next.done": np.array([bool(done)]),
+        "next.mispick": np.array([bool(mispick)]),
+        "observation.nc": np.array([nc], np.float32),
+        "observation.is_terminal": np.array([bool(terminal)]),
+        "policy_index": np.array([policy_index], np.int64),
+        "task": TASK,
+    })
+    return frame
+
+
+def storage_image(key: str, value: np.ndarray) -> np.ndarray:
+    """An env image as stored: the bool mask as 3-channel uint8 0/255, others unchanged."""
     if key == "mask":
         return np.repeat((np.asarray(value, dtype=np.uint8) * 255)[..., None], 3, axis=2)
     return value

@@ -19,7 +19,7 @@ STORAGES = ("image", "video")
 STARTS = ("crumpled", "flattened")
 SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
 _TOP_FIELDS = {"name", "version", "description", "seed", "steps", "storage", "image_keys", "shard_episodes",
-               "env", "states", "test_episodes", "groups"}
+               "env", "states", "test_episodes", "groups", "siblings"}
 _GROUP_FIELDS = {"episodes", "start", "min_nc", "policies"}
 _ENTRY_FIELDS = {"policy", "fraction", "params"}
 
@@ -62,6 +62,21 @@ class EpisodeSpec:
 
 
 @dataclass(frozen=True)
+class SiblingSpec:
+    """How a sibling recipe branches (clothflat.data.siblings): `candidates` actions per root state, which
+    the episode's policy reaches in 0..`lead_steps` steps; `noisy` of them are the oracle's action plus
+    Gaussian noise of `noise`."""
+
+    candidates: int = 8
+    lead_steps: int = 6
+    noisy: int = 2
+    noise: float = 0.15
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class Recipe:
     """A validated recipe."""
 
@@ -77,6 +92,7 @@ class Recipe:
     test_episodes: int
     groups: tuple[Group, ...]
     description: str = ""
+    siblings: SiblingSpec | None = None  # set: each episode is one sibling group (clothflat.data.siblings)
 
     @property
     def episodes(self) -> int:
@@ -95,6 +111,9 @@ class Recipe:
         """Plain data in the recipe file's schema (globs expanded): `parse_recipe` reads it back."""
         data = asdict(self)
         data["image_keys"] = list(self.image_keys)
+        data.pop("siblings")  # present only in sibling recipes, so that other recipes keep their hashes
+        if self.siblings is not None:
+            data["siblings"] = self.siblings.to_dict()
         data["groups"] = [
             {"episodes": g.episodes, "start": g.start, "min_nc": g.min_nc,
              "policies": [{"policy": list(p.names), "fraction": p.fraction, "params": dict(p.params)}
@@ -189,8 +208,9 @@ def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
     total = sum(g.episodes for g in groups)
     test = data.get("test_episodes", 0)
     _require(isinstance(test, int) and 0 <= test < total, "test_episodes", f"{test!r} must be in [0, {total})")
+    siblings = _parse_siblings(data.get("siblings"), _require)
     return Recipe(data["name"], version, seed, steps, storage, keys, shard, env, states, test, groups,
-                  str(data.get("description", "")))
+                  str(data.get("description", "")), siblings)
 
 
 def _parse_group(g: dict, where: str, registry: list[str]) -> Group:
@@ -225,6 +245,25 @@ def _parse_group(g: dict, where: str, registry: list[str]) -> Group:
     total = sum(s.fraction for s in shares)
     _require(abs(total - 1.0) < 1e-6, f"{where}.policies", f"fractions sum to {total:.6g}, not 1")
     return Group(episodes, start, float(min_nc), tuple(shares))
+
+
+def _parse_siblings(data, require) -> SiblingSpec | None:
+    """The recipe's `siblings` mapping as a SiblingSpec (None when absent); `require(ok, where, message)`."""
+    if data is None:
+        return None
+    require(isinstance(data, dict), "siblings", "must be a mapping of candidates, lead_steps, noisy, noise")
+    unknown = sorted(set(data) - set(SiblingSpec.__dataclass_fields__))
+    require(not unknown, f"siblings.{unknown[0]}" if unknown else "siblings", "unknown field")
+    spec = SiblingSpec(**data)
+    for name, low in (("candidates", 2), ("lead_steps", 0), ("noisy", 0)):
+        value = getattr(spec, name)
+        require(isinstance(value, int) and not isinstance(value, bool) and value >= low, f"siblings.{name}",
+                f"{value!r} is not an int >= {low}")
+    require(spec.noisy <= spec.candidates - 1, "siblings.noisy",
+            f"{spec.noisy} noisy copies leave no room in {spec.candidates} candidates (the oracle's is one)")
+    require(isinstance(spec.noise, (int, float)) and 0 < spec.noise <= 1, "siblings.noise",
+            f"{spec.noise!r} not in (0, 1]")
+    return spec
 
 
 def load_recipe(path_or_name: str | Path) -> Recipe:

@@ -36,11 +36,18 @@ class TrainConfig:
     eval_episodes: int = 4
     resume: bool = False
     time_budget_s: float = 0.0  # > 0: stop (and save) once training has run this long
+    max_episodes: int = 0  # > 0: train on the first this many episodes of the train split (a data-size curve)
+    siblings_root: str = ""  # a sibling-layout dataset (clothflat.data.siblings): its groups join every batch
+    sibling_groups: int = 16  # sibling groups per batch when siblings_root is set
     policy: PreTrainedConfig | None = None
 
     def __post_init__(self) -> None:
         if self.policy is None:  # built in code without flags: the default policy type, on the CPU
             self.policy = PreTrainedConfig.get_choice_class(DEFAULT_POLICY)(device=DEFAULT_DEVICE)
+        for name in ("max_episodes", "sibling_groups"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < (0 if name == "max_episodes" else 1):
+                raise ValueError(f"train {name}={value!r} must be an integer >= {0 if name == 'max_episodes' else 1}")
 
     def to_dict(self) -> dict:
         """JSON-ready fields, the policy config with its `type` (draccus's encoding)."""

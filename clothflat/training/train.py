@@ -16,7 +16,8 @@ from lerobot.optim.optimizers import load_optimizer_state, save_optimizer_state
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from tqdm import tqdm
 
-from clothflat.data.cache import build_cache, cache_batch
+from clothflat.data.cache import build_cache, cache_batch, sibling_batch
+from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.training.flags import TrainConfig
 
 CHECKPOINTS = "checkpoints"
@@ -30,6 +31,15 @@ def train_split(root: Path) -> np.ndarray | None:
         return None
     lo, hi = (int(x) for x in span.split(":"))
     return np.arange(lo, hi)
+
+
+def dataset_layout(root: Path) -> str:
+    """"sequence" (episodes of consecutive steps) or "siblings" (clothflat.data.siblings) from the dataset's
+    clothflat metadata (datasets from before sibling recipes are sequences)."""
+    meta = Path(root) / CLOTHFLAT_META
+    if not meta.exists():
+        raise FileNotFoundError(f"{root} has no {CLOTHFLAT_META}: not a complete clothflat dataset")
+    return json.loads(meta.read_text()).get("layout", "sequence")
 
 
 def make_policy(config, device: str):
@@ -88,16 +98,31 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     optimizer = preset.build(policy.get_optim_params())
     if cfg.resume:
         optimizer = load_optimizer_state(optimizer, last / "training_state")
+    if dataset_layout(root) != "sequence":
+        raise ValueError(f"--dataset.root={root} holds sibling groups, not sequences: pass it as --siblings_root")
+    if cfg.siblings_root and dataset_layout(Path(cfg.siblings_root)) != "siblings":
+        raise ValueError(f"--siblings_root={cfg.siblings_root} is not a sibling dataset (datasets/siblings.yaml)")
     cache = build_cache(root, progress=progress)
     episodes = train_split(root)
+    if episodes is None:
+        episodes = np.arange(cache.num_episodes)
+    if cfg.max_episodes:
+        if cfg.max_episodes > len(episodes):
+            raise ValueError(f"max_episodes={cfg.max_episodes}: {root} has only {len(episodes)} train episodes")
+        episodes = episodes[: cfg.max_episodes]
+    siblings = build_cache(cfg.siblings_root, progress=progress) if cfg.siblings_root else None
+    sibling_episodes = train_split(Path(cfg.siblings_root)) if siblings is not None else None
     keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
     amp = torch.autocast(torch.device(device).type, dtype=torch.bfloat16) if c.use_amp else contextlib.nullcontext()
     out.mkdir(parents=True, exist_ok=True)
     log = (out / "train_log.jsonl").open("a")
 
     def load(step: int):
-        return cache_batch(cache, cfg.batch_size, c.sequence_length, np.random.default_rng([cfg.seed, step]), keys,
-                           episodes)
+        rng = np.random.default_rng([cfg.seed, step])
+        batch = cache_batch(cache, cfg.batch_size, c.sequence_length, rng, keys, episodes)
+        if siblings is not None:
+            batch.update(sibling_batch(siblings, cfg.sibling_groups, rng, c.input_keys, sibling_episodes))
+        return batch
 
     policy.train()
     began = time.perf_counter()

@@ -88,6 +88,9 @@ def test_action_local_trains_the_encoder_through_the_transition(dataset):
     ({"head": "nc", "stop_gain": 3.0}, "stop_gain=3.0"),
     ({"stop_gain": 0.01}, "head='reward'"),
     ({"stop_nc": 1.5}, "stop_nc=1.5"),
+    ({"head": "nc", "ranking_scale": -1.0}, "ranking_scale=-1.0"),
+    ({"head": "nc", "ranking_scale": float("inf")}, "ranking_scale=inf"),
+    ({"ranking_scale": 1.0}, "head='reward'"),
 ])
 def test_bad_lever_values_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):

@@ -30,7 +30,9 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     Loss: `*_scale` weight each term (0 switches it off); KL balancing mixes KL(sg(post)||prior) and
     KL(post||sg(prior)) by `kl_balance` with `free_nats` on the batch mean; latent overshooting over
     `overshooting_distance` steps, its scale ramped in over `overshooting_warmup` updates; prior reward
-    learning puts the reward loss on prior states too.
+    learning puts the reward loss on prior states too. Sibling groups (a training batch's `siblings.*`
+    keys, `clothflat train --siblings_root`) add the head loss on each candidate's prior, weighted like
+    the prior reward, and a pairwise ranking loss over candidates weighted by `ranking_scale` (head nc).
     Training: `sequence_length` frames per window; augmentation by random 90° rotations and vertical
     flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
     Acting: `belief` "filter" carries the belief across steps (the default: it flattened better on CPU),
@@ -72,6 +74,7 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     overshooting_kl_scale: float = 0.1
     overshooting_warmup: int = 1000
     prior_reward_scale: float = 0.1
+    ranking_scale: float = 0.0
     # Training
     sequence_length: int = 50
     augment: bool = True
@@ -120,6 +123,11 @@ class PlaNetClothPickConfig(PreTrainedConfig):
                 raise ValueError(f"planet_clothpick stop_gain={self.stop_gain!r} must be a finite NC change in [-1, 1]")
             if self.head != "nc":
                 raise ValueError(f"planet_clothpick stop_gain needs head='nc' (it predicts NC), got head={self.head!r}")
+        if not (math.isfinite(self.ranking_scale) and self.ranking_scale >= 0):
+            raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale!r} must be a finite number >= 0")
+        if self.ranking_scale > 0 and self.head != "nc":
+            raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale} ranks predicted NC: it needs "
+                             f"head='nc', got head={self.head!r}")
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1}

@@ -18,6 +18,7 @@ from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights, WorldModel, to_model_images
 
 MM_PER_M = 1000.0
+SIBLINGS = "siblings."  # the prefix of a training batch's sibling-group keys
 
 
 def batch_images(batch: dict[str, Tensor], keys: tuple[str, ...]) -> dict[str, Tensor]:
@@ -131,6 +132,26 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             pad = batch.get(f"{key}_is_pad")
             if pad is not None:
                 valid &= ~pad.bool().reshape(valid.shape)
+        model_images, action = self._augmented(images, action)
+        mispick = torch.zeros_like(valid)
+        mispick[:, :-1] = nc[:, 1:] == nc[:, :-1]  # a mis-pick moves nothing: NC is bit-identical
+        warm = min(1.0, float(self.updates) / max(c.overshooting_warmup, 1))
+        weights = LossWeights(c.observation_scale, c.reward_scale, c.kl_scale, c.kl_balance, c.free_nats,
+                              c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale)
+        terms = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
+        if SIBLINGS + "action" in batch:
+            sibling = self._sibling_terms({k[len(SIBLINGS):]: v for k, v in batch.items() if k.startswith(SIBLINGS)})
+            terms.update(sibling)
+            terms["loss"] = terms["loss"] + c.prior_reward_scale * sibling["sibling_nc"] \
+                + c.ranking_scale * sibling["ranking"]
+        if self.training:
+            self.updates += 1
+        return terms["loss"], {k: float(v.detach()) for k, v in terms.items() if k != "loss"}
+
+    def _augmented(self, images: dict[str, Tensor], action: Tensor) -> tuple[dict[str, Tensor], Tensor]:
+        """Training augmentation (a random symmetry per sample, RGB quantisation, observation noise) and
+        the model's image scale; outside training only the scale."""
+        c = self.config
         if self.training and c.augment:
             images, action = random_symmetry_batch(images, action)
             if "rgb" in images and c.bit_depth < 8:
@@ -138,15 +159,19 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         model_images = to_model_images(images)
         if self.training and c.observation_noise:
             model_images = {k: add_noise(v, c.observation_noise) for k, v in model_images.items()}
-        mispick = torch.zeros_like(valid)
-        mispick[:, :-1] = nc[:, 1:] == nc[:, :-1]  # a mis-pick moves nothing: NC is bit-identical
-        warm = min(1.0, float(self.updates) / max(c.overshooting_warmup, 1))
-        weights = LossWeights(c.observation_scale, c.reward_scale, c.kl_scale, c.kl_balance, c.free_nats,
-                              c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale)
-        terms = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
-        if self.training:
-            self.updates += 1
-        return terms["loss"], {k: float(v.detach()) for k, v in terms.items() if k != "loss"}
+        return model_images, action
+
+    def _sibling_terms(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Losses on sibling groups (`siblings.*` keys of a training batch: root images (G, 1, C, H, W),
+        `action` (G, K, 4), `observation.nc` and `next.mispick` (G, K) of the outcomes)."""
+        c = self.config
+        if c.head != "nc":
+            raise ValueError(f"sibling groups train the NC head: planet_clothpick head={c.head!r} cannot use them")
+        images = batch_images(batch, c.input_keys)
+        action = batch["action"].float()
+        model_images, action = self._augmented(images, action)  # one symmetry per group: root and candidates
+        return self.model.sibling_loss(model_images, action, batch["observation.nc"].float(),
+                                       batch["next.mispick"].bool())
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

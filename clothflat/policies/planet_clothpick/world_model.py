@@ -15,6 +15,8 @@ from clothflat.policies.planet_clothpick.rssm import (
 CHANNELS = {"rgb": 3, "depth": 1, "mask": 1}
 TABLE_DEPTH = 1.0  # metres from the camera
 DEPTH_SCALE = 0.1  # metres of cloth height mapped to one unit
+RANK_MIN_GAP = 0.005  # sibling pairs whose true NC differs by less are not ranked (ties, both mis-picks)
+RANK_TEMPERATURE = 0.02  # NC difference over which the ranking loss's logistic goes from 0.27 to 0.73
 
 
 def expand_keys(spec: str) -> tuple[str, ...]:
@@ -162,6 +164,32 @@ class WorldModel(nn.Module):
                          + w.kl * terms["kl"] + w.prior_reward * terms["prior_reward"]
                          + w.overshooting_kl * terms["overshooting"])
         return terms
+
+    def sibling_loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, next_nc: torch.Tensor,
+                     mispick: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Head and ranking losses on sibling groups, scored as the planner scores candidates: the root's
+        posterior mean from a zero belief, then the prior mean after each candidate (no sampling).
+
+        images: model-scale (G, 1, C, H, W) root observations per key; actions (G, K, 4) candidates taken
+        at the root; next_nc, mispick (G, K) their outcomes. `sibling_nc` is the head loss on the priors;
+        `ranking` the pairwise logistic loss on predicted NC over the pairs whose true NC differs by more
+        than RANK_MIN_GAP, with temperature RANK_TEMPERATURE."""
+        groups, k = actions.shape[:2]
+        encoded = self.encode(images)
+        t = self.transition
+        h0, _ = t.initial(groups, actions.device, encoded.embed.dtype)
+        root = t.posterior(h0, encoded.embed[:, 0], sample=False)
+        inputs = self.action_input(actions, encoded).flatten(0, 1)  # (G * K, A)
+        h = t.step_belief(root.h.repeat_interleave(k, 0), root.z.repeat_interleave(k, 0), inputs)
+        prior = t.prior(h, sample=False)
+        every = torch.ones(groups * k, dtype=torch.bool, device=actions.device)
+        head = self._head_loss(prior, next_nc.new_zeros(groups * k), next_nc.flatten(), mispick.flatten(), every)
+        predicted = self.predict_head(prior)[:, 0].float().view(groups, k)
+        gap = next_nc[:, :, None] - next_nc[:, None, :]  # (G, K, K): i better than j where > 0
+        margin = predicted[:, :, None] - predicted[:, None, :]
+        pairs = gap > RANK_MIN_GAP
+        ranking = F.softplus(-margin[pairs] / RANK_TEMPERATURE).mean() if bool(pairs.any()) else margin.new_zeros(())
+        return {"sibling_nc": head, "ranking": ranking}
 
     def _head_loss(self, state: RSSMState, reward, next_nc, mispick, mask) -> torch.Tensor:
         out = self.predict_head(state)

@@ -1,0 +1,29 @@
+# siblings: 1,600 sibling groups of 8 candidate actions (12,800 one-step outcomes) from root states that the
+# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 30 minutes on 2 cores).
+name: siblings
+version: 1.0.0
+description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,600 root states.
+seed: 7
+steps: 20
+storage: image
+image_keys: [rgb, depth, mask]
+shard_episodes: 50
+states: dev
+test_episodes: 16
+siblings: {candidates: 8, lead_steps: 6, noisy: 2, noise: 0.1}
+groups:
+  - episodes: 1440
+    start: crumpled
+    policies:
+      - {policy: random, fraction: 0.1}
+      - {policy: corner, fraction: 0.1}
+      - {policy: [oracle, "fold-*"], fraction: 0.4}
+      - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
+      - {policy: mix, fraction: 0.1}
+  - episodes: 160
+    start: flattened
+    min_nc: 0.85
+    policies:
+      - {policy: oracle, fraction: 0.2}
+      - {policy: noisy-oracle, fraction: 0.2}
+      - {policy: small-drag, fraction: 0.6}
