@@ -17,6 +17,7 @@ import os
 import shutil
 import tarfile
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -181,6 +182,7 @@ def generate(recipe: Recipe, out: str | Path, workers: int = 1, backend: str = "
         return out
     todo = [k for k in range(recipe.num_shards) if not (shards_dir / f"shard-{k:05d}").exists()]
     done_episodes = recipe.episodes - sum(len(shard_specs(recipe, k)) for k in todo)
+    began = time.perf_counter()
     bar = tqdm(total=recipe.episodes, initial=done_episodes, desc=f"generating {recipe.name}", unit="ep",
                disable=not progress, smoothing=0.1)
     try:
@@ -193,7 +195,12 @@ def generate(recipe: Recipe, out: str | Path, workers: int = 1, backend: str = "
             _run_local(recipe, todo, shards_dir, workers, bar)
     finally:
         bar.close()
-    return merge_shards(recipe, out)
+    generated = f"generated {recipe.episodes - done_episodes} episodes in {time.perf_counter() - began:.1f} s"
+    return merge_shards(recipe, out, report=(lambda line: print(f"{generated}; {line}")) if progress else _silent)
+
+
+def _silent(line: str) -> None:
+    """A report that says nothing (progress off)."""
 
 
 class _BarQueue:

@@ -11,7 +11,6 @@ import contextlib
 import json
 import os
 from pathlib import Path
-from types import SimpleNamespace
 from unittest import mock
 
 import datasets
@@ -33,18 +32,16 @@ VERBOSE_ENV = "CLOTHFLAT_VERBOSE"  # set to 1 to see the datasets library's and 
 
 @contextlib.contextmanager
 def quiet_library_progress():
-    """Silence the per-shard progress bars of `datasets` ("Map") and of LeRobot's aggregation ("Copy data
-    and videos") inside the block, unless CLOTHFLAT_VERBOSE=1; clothflat's own bars are unaffected."""
+    """Silence the `datasets` library's per-episode progress bars ("Map") inside the block, unless
+    CLOTHFLAT_VERBOSE=1; clothflat's own bars are unaffected."""
     if os.environ.get(VERBOSE_ENV) == "1":
         yield
         return
     was_enabled = datasets.utils.are_progress_bars_disabled() is False
     datasets.utils.disable_progress_bars()
     try:
-        silent = SimpleNamespace(tqdm=lambda iterable=None, **_: iterable)
         # LeRobot's own SuppressProgressBars re-enables the bars on exit: keep them off inside the block
-        with mock.patch("lerobot.datasets.aggregate.tqdm", silent), \
-                mock.patch("datasets.utils.logging.enable_progress_bar", lambda: None):
+        with mock.patch("datasets.utils.logging.enable_progress_bar", lambda: None):
             yield
     finally:
         if was_enabled:

@@ -4,24 +4,26 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from pathlib import Path
 
 import lerobot
-from lerobot.datasets.aggregate import aggregate_datasets
 from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 import clothflat
 from clothflat.data.lerobot_io import (
-    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table, quiet_library_progress, write_json,
+    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table, write_json,
 )
+from clothflat.data.concat import concat_shards
 from clothflat.data.recipe import Recipe
 from clothflat.data.siblings import LAYOUT as SIBLING_LAYOUT, LAYOUT_NOTE as SIBLING_NOTE
 
 MERGE_TMP = ".merge.tmp"
 
 
-def merge_shards(recipe: Recipe, out: Path) -> Path:
-    """Aggregate `out/.shards/shard-*` into `out`; safe to re-run after an interruption at any point."""
+def merge_shards(recipe: Recipe, out: Path, report=print) -> Path:
+    """Concatenate `out/.shards/shard-*` into `out` (clothflat.data.concat); safe to re-run after an
+    interruption at any point. `report` receives the line saying how many frames took how long."""
     shards_dir = out / SHARDS
     shards = [shards_dir / f"shard-{k:05d}" for k in range(recipe.num_shards)]
     missing = [s.name for s in shards if not s.exists()]
@@ -35,12 +37,9 @@ def merge_shards(recipe: Recipe, out: Path) -> Path:
             target.unlink()
     tmp = out / MERGE_TMP
     shutil.rmtree(tmp, ignore_errors=True)
-    repo_id = f"clothflat/{recipe.name}"
-    if len(shards) == 1:
-        shutil.copytree(shards[0], tmp)
-    else:
-        with quiet_library_progress():
-            aggregate_datasets([repo_id] * len(shards), repo_id, roots=shards, aggr_root=tmp)
+    began = time.perf_counter()
+    frames = concat_shards(shards, tmp)
+    merge_s = time.perf_counter() - began
     records = []
     for shard in shards:
         records += [json.loads(line) for line in (shard / EPISODES_META).read_text().splitlines() if line]
@@ -54,6 +53,7 @@ def merge_shards(recipe: Recipe, out: Path) -> Path:
     tmp.rmdir()
     write_json(out / CLOTHFLAT_META, meta)  # last: marks the dataset complete
     shutil.rmtree(shards_dir)
+    report(f"merged {frames} frames from {len(shards)} shards in {merge_s:.1f} s")
     return out
 
 
