@@ -24,6 +24,7 @@ import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
+from clothflat.cluster import init_ray
 from clothflat.data.lerobot_io import (
     CLOTHFLAT_META, EPISODES_META, FPS, SHARDS, VIDEO_BACKEND, EpisodeRecord, dataset_features, episode_frames,
     policy_table, quiet_library_progress, write_json,
@@ -233,8 +234,7 @@ def _run_local(recipe: Recipe, todo: list[int], shards_dir: Path, workers: int, 
 def _run_ray(recipe: Recipe, todo: list[int], shards_dir: Path, address: str | None, bar) -> None:
     import ray  # only --backend ray needs it
 
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    init_ray(address)
     remote = ray.remote(_build_shard_bytes)
     jobs = {remote.remote(recipe.to_dict(), k): k for k in todo}
     while jobs:

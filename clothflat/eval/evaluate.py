@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 import clothflat
+from clothflat.cluster import init_ray
 from clothflat.env import load_states
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
@@ -28,8 +29,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     if backend == "ray":
         import ray  # optional at run time: only --backend ray needs it
 
-        if not ray.is_initialized():
-            ray.init(address=ray_address, include_dashboard=False, log_to_driver=False)
+        init_ray(ray_address)
         remote = ray.remote(run_episodes)
         parts = ray.get([remote.remote(*a) for a in args])
     elif backend == "local" and workers > 1:

@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from clothflat.cluster import init_ray
 from clothflat.data.generate import generate
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import SHARDS, read_episode_table
@@ -74,7 +75,7 @@ def test_two_local_workers_give_the_same_bytes(dataset, recipe, tmp_path):
 def test_ray_backend_gives_the_same_bytes(dataset, recipe, tmp_path):
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)
     try:
         out = generate(recipe, tmp_path / "ray", backend="ray", progress=False)
     finally:

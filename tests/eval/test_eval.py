@@ -3,6 +3,7 @@ import json
 import pytest
 
 from clothflat.cli import main
+from clothflat.cluster import init_ray
 from clothflat.env import load_states
 from clothflat.eval.evaluate import evaluate, write_result
 from clothflat.eval.report import markdown_table, summarise
@@ -36,7 +37,7 @@ def test_same_seed_reproduces_exactly_and_ray_agrees(oracle_result):
     assert [e["nc"] for e in again["episodes"]] == [e["nc"] for e in oracle_result["episodes"]]
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    init_ray(num_cpus=2)
     try:
         on_ray = evaluate("oracle", episodes=5, steps=5, seed=1, workers=2, backend="ray")
     finally:
