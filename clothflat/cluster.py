@@ -14,19 +14,23 @@ LOOPBACK = "127.0.0.1"
 SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray keeps every address on loopback
 
 
+def use_loopback() -> None:
+    """Make Ray nodes started from this process (and its children) take 127.0.0.1 as their address."""
+    os.environ[SINGLE_NODE_ENV] = "0"  # for Ray processes started from here
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False  # read when Ray picks a node address (ray may be imported already)
+
+
 def init_ray(address: str | None = None, num_cpus: int | None = None) -> None:
     """Connect to the Ray cluster at `address` ("auto", "HOST:PORT"), or start a local one on loopback."""
-    loopback = address is None or address.split(":")[0] in (LOOPBACK, "localhost")
-    if loopback:
-        os.environ[SINGLE_NODE_ENV] = "0"  # for Ray processes started from here
     import ray  # optional: only the Ray backends need it
-    from ray._private import ray_constants
 
     if ray.is_initialized():
         return
     options = {"include_dashboard": False, "log_to_driver": False}
-    if loopback:
-        ray_constants.ENABLE_RAY_CLUSTER = False  # read when Ray picks the node address (ray may be imported)
+    if address is None or address.split(":")[0] in (LOOPBACK, "localhost"):
+        use_loopback()
         options["_node_ip_address"] = LOOPBACK
     if address is None:
         ray.init(num_cpus=num_cpus, **options)

@@ -25,11 +25,20 @@ from clothflat.policies.pretrained import SHIPPED_DIR
 MAX_BYTES = 25 * 2**20
 
 
+def dataset_rows(folder: Path) -> str:
+    """The card's rows for one training dataset: recipe, version, hashes."""
+    meta = json.loads((folder / CLOTHFLAT_META).read_text())
+    return "\n".join([
+        f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
+        f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` remakes it byte for byte |",
+        f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint")
     parser.add_argument("name")
-    parser.add_argument("--dataset", required=True, help="the dataset folder it was trained on")
+    parser.add_argument("--dataset", required=True, nargs="+", help="the dataset folders it was trained on")
     parser.add_argument("--command", required=True, help="the exact training command")
     parser.add_argument("--planner", nargs="*", default=[], metavar="KEY=VALUE", help="acting settings to ship")
     parser.add_argument("--results", nargs="*", default=[], metavar="BANK=A.json,B.json",
@@ -50,7 +59,6 @@ def main() -> None:
         config[key] = json.loads(raw)
     (out / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     train_config = json.loads((source / "train_config.json").read_text())
-    meta = json.loads((Path(args.dataset) / CLOTHFLAT_META).read_text())
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     step = json.loads((source.parent / "training_state" / "training_step.json").read_text())["step"] \
         if (source.parent / "training_state" / "training_step.json").exists() else "?"
@@ -58,9 +66,7 @@ def main() -> None:
         f"# pretrained:{args.name}", "",
         "A PlaNet-ClothPick world model (clothflat's `planet_clothpick` policy) acting with ClothMaskPick-MPC.",
         "", "| | |", "|---|---|",
-        f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
-        f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` remakes it byte for byte |",
-        f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(args.dataset)}` |",
+        *(dataset_rows(Path(folder)) for folder in args.dataset),
         f"| training command | `{args.command}` |",
         f"| seed | {train_config.get('seed')} |",
         f"| updates | {step} |",

@@ -1,11 +1,13 @@
-"""Local Ray clusters listen on loopback only."""
+"""Local Ray clusters listen on loopback only, and a two-node loopback cluster gives the same data."""
 
 import ipaddress
 
 import psutil
 import pytest
 
-from clothflat.cluster import LOOPBACK, init_ray
+from clothflat.cluster import LOOPBACK, init_ray, use_loopback
+from clothflat.data.generate import generate
+from clothflat.data.hub import dataset_digest
 
 
 def test_a_local_ray_cluster_binds_to_loopback_only():
@@ -22,6 +24,25 @@ def test_a_local_ray_cluster_binds_to_loopback_only():
         assert all(_is_loopback(a) for a in addresses), sorted(addresses)
     finally:
         ray.shutdown()
+
+
+def test_a_two_node_loopback_cluster_generates_the_same_bytes(dataset, recipe, tmp_path):
+    ray = pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    use_loopback()
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "node_ip_address": LOOPBACK,
+                                                            "include_dashboard": False})
+    cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)
+    try:
+        assert cluster.address.startswith(LOOPBACK + ":")
+        out = generate(recipe, tmp_path / "two-nodes", backend="ray", ray_address=cluster.address, progress=False)
+        nodes = [n for n in ray.nodes() if n["Alive"]]
+        assert len(nodes) == 2 and {n["NodeManagerAddress"] for n in nodes} == {LOOPBACK}
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    assert dataset_digest(out) == dataset_digest(dataset)
 
 
 def _is_loopback(address: str) -> bool:
