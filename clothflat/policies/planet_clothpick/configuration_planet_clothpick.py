@@ -22,7 +22,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     I/O: `inputs` is rgb, depth or rgbd; `outputs` any of rgb, depth, mask, rgbd joined by '+'
     (e.g. RGB2Mask = inputs rgb, outputs mask).
     Model: `deter`, `stoch`, `hidden`, `embedding` sizes, `cnn_depth` (channels of the first conv),
-    `min_std` of the Gaussians; `head` "reward" learns the reward (the paper), "nc" predicts the next NC
+    `min_std` of the Gaussians; `latent` "gaussian" (PlaNet) or "categorical" (DreamerV2: `stoch` one-hot
+    variables of `classes` classes with straight-through gradients); `head` "reward" learns the reward (the paper), "nc" predicts the next NC
     and a mis-pick logit and computes the paper's reward from them with the known rule.
     Action conditioning: the transition sees the raw 4-vector, plus `action_fourier` frequencies of sin/cos
     features of it (0: none), plus with `action_local` the encoder's first two feature maps sampled at
@@ -61,6 +62,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     embedding: int = 1024
     cnn_depth: int = 32
     min_std: float = 0.1
+    latent: str = "gaussian"
+    classes: int = 32
     head: str = "reward"
     action_local: bool = False
     action_fourier: int = 0
@@ -103,7 +106,7 @@ class PlaNetClothPickConfig(PreTrainedConfig):
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value (also after planner overrides)."""
-        choices = {"head": ("reward", "nc"), "belief": ("reset", "filter"), "planner_returns": ("mean", "best"),
+        choices = {"head": ("reward", "nc"), "latent": ("gaussian", "categorical"), "belief": ("reset", "filter"), "planner_returns": ("mean", "best"),
                    "mask_source": ("env", "model", "none"), "planner_dtype": ("fp32", "bf16")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -130,7 +133,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
                              f"head='nc', got head={self.head!r}")
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
-        positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1}
+        positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,
+                    "classes": 2}
         for name, low in positive.items():
             if getattr(self, name) < low:
                 raise ValueError(f"planet_clothpick {name}={getattr(self, name)} must be >= {low}")

@@ -63,15 +63,14 @@ class OneStepScorer:
 
     def __init__(self, model: WorldModel, state: RSSMState, encoded: Encoded, reward_of):
         t = model.transition
-        stoch = t.stoch
         weight = t.embed_state_action.weight
         self.model, self.t, self.encoded, self.reward_of = model, t, encoded, reward_of
         self.h = state.h
-        self.state_part = F.linear(state.z, weight[:, :stoch], t.embed_state_action.bias)
-        self.action_weight = weight[:, stoch:]
+        self.state_part = F.linear(state.z, weight[:, :t.z_dim], t.embed_state_action.bias)
+        self.action_weight = weight[:, t.z_dim:]
         self.hidden_gates = F.linear(state.h, t.rnn.weight_hh, t.rnn.bias_hh)
-        self.prior_mean_weight = t.prior_out.weight[:stoch]
-        self.prior_mean_bias = t.prior_out.bias[:stoch]
+        self.prior_mean_weight = t.prior_out.weight[:t.stoch]
+        self.prior_mean_bias = t.prior_out.bias[:t.stoch]
 
     def head(self, actions: Tensor) -> Tensor:
         t = self.t
@@ -83,6 +82,8 @@ class OneStepScorer:
         r = torch.sigmoid(i_r + h_r)
         z = torch.sigmoid(i_z + h_z)
         h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h
+        if t.latent == "categorical":  # the prior's mode
+            return self.model.head(t.prior(h, sample=False).features())
         mean = F.linear(F.relu(t.embed_prior(h)), self.prior_mean_weight, self.prior_mean_bias)
         return self.model.head(torch.cat([h, mean], -1))
 
@@ -102,7 +103,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         self.config = config
         c = config
         self.model = WorldModel(c.input_keys, c.output_keys, c.deter, c.stoch, c.hidden, c.embedding, c.cnn_depth,
-                                c.min_std, head=c.head, action_local=c.action_local, action_fourier=c.action_fourier)
+                                c.min_std, head=c.head, action_local=c.action_local, action_fourier=c.action_fourier,
+                                latent=c.latent, classes=c.classes)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.reset()
 

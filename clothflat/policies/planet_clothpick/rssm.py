@@ -17,10 +17,13 @@ import torch.nn.functional as F
 from torch import nn
 from torch.distributions import Normal, kl_divergence
 
+LATENTS = ("gaussian", "categorical")
+
 
 @dataclass
 class RSSMState:
-    """Deterministic belief h, stochastic state z, and the Gaussian (mean, std) z was drawn from."""
+    """Deterministic belief h, stochastic state z, and the distribution z was drawn from: the Gaussian's
+    (mean, std), or for categorical latents the logits in `mean` and an empty `std`."""
 
     h: torch.Tensor
     z: torch.Tensor
@@ -30,8 +33,6 @@ class RSSMState:
     def features(self) -> torch.Tensor:
         return torch.cat([self.h, self.z], dim=-1)
 
-    def dist(self) -> Normal:
-        return Normal(self.mean, self.std)
 
 
 def stack_states(states: list[RSSMState], dim: int = 1) -> RSSMState:
@@ -127,26 +128,47 @@ def mlp_head(features: int, hidden: int, out: int = 1, layers: int = 3) -> nn.Se
 
 
 class Transition(nn.Module):
-    """The RSSM's recurrent core: prior and posterior over z."""
+    """The RSSM's recurrent core: prior and posterior over z.
 
-    def __init__(self, deter: int, stoch: int, hidden: int, action: int, embedding: int, min_std: float):
+    `latent` "gaussian" (PlaNet): z is `stoch` Gaussians with std floored at `min_std`. "categorical"
+    (DreamerV2): z is `stoch` one-hot vectors of `classes` classes, sampled with straight-through gradients
+    (the mode when not sampling); a state's `mean` then holds the logits (..., stoch, classes) and its
+    `std` is empty (..., 0)."""
+
+    def __init__(self, deter: int, stoch: int, hidden: int, action: int, embedding: int, min_std: float,
+                 latent: str = "gaussian", classes: int = 32):
         super().__init__()
-        self.deter, self.stoch, self.min_std = deter, stoch, min_std
-        self.embed_state_action = nn.Linear(stoch + action, deter)
+        if latent not in LATENTS:
+            raise ValueError(f"latent must be one of {LATENTS}, got {latent!r}")
+        self.deter, self.stoch, self.min_std, self.latent, self.classes = deter, stoch, min_std, latent, classes
+        self.z_dim = stoch * classes if latent == "categorical" else stoch
+        params = stoch * classes if latent == "categorical" else 2 * stoch
+        self.embed_state_action = nn.Linear(self.z_dim + action, deter)
         self.rnn = nn.GRUCell(deter, deter)
         self.embed_prior = nn.Linear(deter, hidden)
-        self.prior_out = nn.Linear(hidden, 2 * stoch)
+        self.prior_out = nn.Linear(hidden, params)
         self.embed_posterior = nn.Linear(deter + embedding, hidden)
-        self.posterior_out = nn.Linear(hidden, 2 * stoch)
+        self.posterior_out = nn.Linear(hidden, params)
 
-    def _gaussian(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _state(self, h: torch.Tensor, out: torch.Tensor, sample: bool) -> RSSMState:
+        """The state with belief h whose z distribution has parameters `out`."""
+        if self.latent == "categorical":
+            logits = out.unflatten(-1, (self.stoch, self.classes))
+            probs = torch.softmax(logits.float(), -1)
+            index = torch.multinomial(probs.flatten(0, -2), 1).view(probs.shape[:-1]) if sample \
+                else probs.argmax(-1)
+            one_hot = F.one_hot(index, self.classes).to(probs.dtype)
+            z = (one_hot + (probs - probs.detach())).flatten(-2).to(out.dtype)  # straight-through: exactly one-hot
+            return RSSMState(h, z, logits, out.new_zeros(*out.shape[:-1], 0))
         mean, raw_std = out.chunk(2, dim=-1)
-        return mean, F.softplus(raw_std) + self.min_std
+        std = F.softplus(raw_std) + self.min_std
+        z = mean + std * torch.randn_like(std) if sample else mean
+        return RSSMState(h, z, mean, std)
 
     def initial(self, batch: int, device, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
         """Zero belief and state."""
         return (torch.zeros(batch, self.deter, device=device, dtype=dtype),
-                torch.zeros(batch, self.stoch, device=device, dtype=dtype))
+                torch.zeros(batch, self.z_dim, device=device, dtype=dtype))
 
     def step_belief(self, h: torch.Tensor, z: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """h_t from (h_{t-1}, z_{t-1}, a_{t-1})."""
@@ -154,14 +176,10 @@ class Transition(nn.Module):
         return self.rnn(x, h)
 
     def prior(self, h: torch.Tensor, sample: bool = True) -> RSSMState:
-        mean, std = self._gaussian(self.prior_out(F.relu(self.embed_prior(h))))
-        z = mean + std * torch.randn_like(std) if sample else mean
-        return RSSMState(h, z, mean, std)
+        return self._state(h, self.prior_out(F.relu(self.embed_prior(h))), sample)
 
     def posterior(self, h: torch.Tensor, embed: torch.Tensor, sample: bool = True) -> RSSMState:
-        mean, std = self._gaussian(self.posterior_out(F.relu(self.embed_posterior(torch.cat([h, embed], -1)))))
-        z = mean + std * torch.randn_like(std) if sample else mean
-        return RSSMState(h, z, mean, std)
+        return self._state(h, self.posterior_out(F.relu(self.embed_posterior(torch.cat([h, embed], -1)))), sample)
 
     def observe(self, embeds: torch.Tensor, actions: torch.Tensor, sample: bool = True,
                 start: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[RSSMState, RSSMState]:
@@ -199,7 +217,11 @@ def balanced_kl(post: RSSMState, prior: RSSMState, alpha: float, free_nats: floa
     """KL balancing (DreamerV2): alpha * KL(sg(post) || prior) + (1 - alpha) * KL(post || sg(prior)),
     each term's batch mean floored at `free_nats`. Returns (loss, the plain KL's mean) for logging."""
     def kl(p_mean, p_std, q_mean, q_std):
-        value = kl_divergence(Normal(p_mean, p_std), Normal(q_mean, q_std)).sum(-1)
+        if p_std.shape[-1] == 0:  # categorical: mean holds the logits (..., stoch, classes)
+            log_p, log_q = torch.log_softmax(p_mean.float(), -1), torch.log_softmax(q_mean.float(), -1)
+            value = (log_p.exp() * (log_p - log_q)).sum((-2, -1))
+        else:
+            value = kl_divergence(Normal(p_mean, p_std), Normal(q_mean, q_std)).sum(-1)
         return value[mask].mean() if mask is not None else value.mean()
 
     lhs = kl(post.mean.detach(), post.std.detach(), prior.mean, prior.std)  # trains the prior

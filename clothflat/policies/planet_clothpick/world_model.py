@@ -76,7 +76,8 @@ class WorldModel(nn.Module):
 
     def __init__(self, inputs: tuple[str, ...], outputs: tuple[str, ...], deter: int = 200, stoch: int = 30,
                  hidden: int = 200, embedding: int = 1024, cnn_depth: int = 32, min_std: float = 0.1,
-                 head: str = "reward", action_local: bool = False, action_fourier: int = 0):
+                 head: str = "reward", action_local: bool = False, action_fourier: int = 0,
+                 latent: str = "gaussian", classes: int = 32):
         super().__init__()
         if head not in ("reward", "nc"):
             raise ValueError(f"head must be 'reward' or 'nc', got {head!r}")
@@ -85,8 +86,8 @@ class WorldModel(nn.Module):
         in_channels = sum(CHANNELS[k] for k in inputs)
         self.encoder = ConvEncoder(in_channels, cnn_depth, embedding)
         action_dim = 4 + 8 * action_fourier + (2 * 3 * cnn_depth if action_local else 0)
-        self.transition = Transition(deter, stoch, hidden, action_dim, embedding, min_std)
-        feats = deter + stoch
+        self.transition = Transition(deter, stoch, hidden, action_dim, embedding, min_std, latent, classes)
+        feats = deter + self.transition.z_dim
         self.decoders = nn.ModuleDict({k: ConvDecoder(feats, CHANNELS[k], cnn_depth, embedding) for k in outputs})
         # reward head: the reward of the transition into this state; nc head: NC and mis-pick logit
         self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2)
