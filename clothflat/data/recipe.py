@@ -267,7 +267,7 @@ def _parse_siblings(data, require) -> SiblingSpec | None:
 
 
 def load_recipe(path_or_name: str | Path) -> Recipe:
-    """Load a recipe file, or a shipped recipe by name (tiny, small, mix56k)."""
+    """Load a recipe file, or a shipped recipe by name (tiny, small, mix56k, siblings)."""
     path = Path(path_or_name)
     if not path.exists() and not path.suffix:
         path = recipes_dir() / f"{path_or_name}.yaml"

@@ -44,10 +44,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.policy is None:  # built in code without flags: the default policy type, on the CPU
             self.policy = PreTrainedConfig.get_choice_class(DEFAULT_POLICY)(device=DEFAULT_DEVICE)
-        for name in ("max_episodes", "sibling_groups"):
+        for name, low in (("max_episodes", 0), ("sibling_groups", 1)):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < (0 if name == "max_episodes" else 1):
-                raise ValueError(f"train {name}={value!r} must be an integer >= {0 if name == 'max_episodes' else 1}")
+            if not isinstance(value, int) or isinstance(value, bool) or value < low:
+                raise ValueError(f"train {name}={value!r} must be an integer >= {low}")
 
     def to_dict(self) -> dict:
         """JSON-ready fields, the policy config with its `type` (draccus's encoding)."""
