@@ -5,9 +5,13 @@ ones in turn, so picks lie on the cloth, and the oracle's action), simulates eve
 state for its true paper reward and NC change, and compares the model's one-step predictions (reset
 belief): the planner's score against the true reward, and the head's output (next NC, or the reward)
 against the true NC change, by Spearman correlation within each state, and the true reward and NC change
-of the model's favourite against the mean and the best candidate. Prints one row per checkpoint.
+of the model's favourite (by the paper's reward, and by the expected NC gain of `planner_objective=gain`)
+against the mean and the best candidate. Prints one row per checkpoint; a
+checkpoint spec `A+B` is an ensemble, scored by the mean (or, with `--ensemble min`, the minimum) of its
+members' scores and heads.
 
     python scripts/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
+    python scripts/rank_check.py A B A+B --ensemble min
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot  # noqa: E402
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.eval.runner import make_actor  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import expected_gain  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
 
@@ -48,14 +53,24 @@ def simulate(env: ClothFlattenEnv, state: dict, candidates: np.ndarray) -> tuple
 
 
 @torch.no_grad()
-def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The planner's score and the head's first output (next NC or reward) for each candidate."""
+def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planner's score, the head's first output (next NC or reward) and the planner's objective under
+    `planner_objective=gain` (NaN without an NC head) for each candidate."""
     policy.reset()
     encoded = policy.encode_observation(observation_to_lerobot(obs))
     state = policy.posterior(encoded)
     actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
     scorer = policy.scorer(state, encoded)
-    return scorer(actions).numpy(), scorer.head(actions)[:, 0].numpy()
+    head = scorer.head(actions)
+    gain = expected_gain(policy.model.head(state.features())[:, 0], head) if policy.config.head == "nc" else torch.full((len(head),), np.nan)
+    return scorer(actions).numpy(), head[:, 0].numpy(), gain.numpy()
+
+
+def predict_spec(actors: list, obs: dict, candidates: np.ndarray, combine: str) -> tuple[np.ndarray, ...]:
+    """`predict` for one checkpoint or an ensemble: members' scores and heads combined by mean or min."""
+    predictions = zip(*(predict(actor.policy, obs, candidates) for actor in actors))
+    reduce = np.mean if combine == "mean" else np.min
+    return tuple(reduce(p, axis=0) for p in predictions)
 
 
 def main() -> None:
@@ -65,11 +80,15 @@ def main() -> None:
     parser.add_argument("--per-tier", type=int, default=4)
     parser.add_argument("--candidates", type=int, default=31, help="mask-random candidates (plus the oracle's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--ensemble", choices=("mean", "min"), default="mean",
+                        help="how an A+B spec combines its members' predictions")
     args = parser.parse_args()
     bank, env = load_states("eval"), ClothFlattenEnv()
     states = [int(i) for t in args.tiers for i in np.flatnonzero(bank.tier == t)[: args.per_tier]]
-    actors = [make_actor(path, args.seed) for path in args.checkpoints]
-    rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": []} for path in args.checkpoints}
+    loaded = {path: make_actor(path, args.seed) for spec in args.checkpoints for path in spec.split("+")}
+    actors = [[loaded[path] for path in spec.split("+")] for spec in args.checkpoints]
+    rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": [], "gain_change": []}
+            for path in args.checkpoints}
     reference = {"mean": [], "best": [], "oracle": []}
     for k, index in enumerate(tqdm(states, desc="states", unit="state")):
         obs, info = env.reset(options={"state": bank[index]})
@@ -82,18 +101,20 @@ def main() -> None:
                             ("oracle", (reward[-1], change[-1]))):
             reference[name].append(value)
         for path, actor in zip(args.checkpoints, actors):
-            score, head = predict(actor.policy, obs, candidates)
+            score, head, gain = predict_spec(actor, obs, candidates, args.ensemble)
             favourite = int(np.argmax(score))
             row = rows[path]
+            row["gain_change"].append(change[int(np.argmax(gain))] if np.isfinite(gain).all() else np.nan)
             row["rho_reward"].append(spearman(score, reward)), row["rho_change"].append(spearman(head, change))
             row["reward"].append(reward[favourite]), row["change"].append(change[favourite])
     print(f"{len(states)} states (tiers {args.tiers}), {args.candidates} candidates + the oracle's each")
     table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
               f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
     table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
-               f"{np.mean(r['change']):+.3f}") for p, r in rows.items()]
+               f"{np.mean(r['change']):+.3f}", f"{np.mean(r['gain_change']):+.3f}") for p, r in rows.items()]
+    table = [row if len(row) == 6 else (*row, "-") for row in table]
     print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
-                 "true ΔNC of pick"], table)
+                 "true ΔNC of pick", "true ΔNC of gain pick"], table)
 
 
 if __name__ == "__main__":

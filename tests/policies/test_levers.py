@@ -91,6 +91,8 @@ def test_action_local_trains_the_encoder_through_the_transition(dataset):
     ({"head": "nc", "ranking_scale": -1.0}, "ranking_scale=-1.0"),
     ({"head": "nc", "ranking_scale": float("inf")}, "ranking_scale=inf"),
     ({"ranking_scale": 1.0}, "head='reward'"),
+    ({"head": "nc", "planner_objective": "coverage"}, "planner_objective='coverage'"),
+    ({"planner_objective": "gain"}, "head='reward'"),
 ])
 def test_bad_lever_values_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):
@@ -133,3 +135,25 @@ def test_a_stop_ends_the_episode_and_is_no_mispick(tmp_path):
     assert result["summary"]["all"]["stop_rate"] == 1.0 and result["summary"]["all"]["mispick_rate"] == 0.0
     with pytest.raises(ValueError, match="stop_nc=2"):
         evaluate(str(tmp_path / "m"), episodes=1, steps=1, overrides={"stop_gain": 0.005, "stop_nc": 2})
+
+
+class _NowAndNext(torch.nn.Module):
+    """An NC head that says 0.5 for the current belief (batch 1) and 0.7, with no mis-pick, after any action."""
+
+    def forward(self, features):
+        nc = 0.5 if len(features) == 1 else 0.7
+        return torch.tensor([nc, -30.0]).expand(len(features), 2)
+
+
+def test_gain_objective_scores_the_expected_nc_gain_without_the_large_action_penalty(env):
+    obs, _ = env.reset(seed=4)
+    batch = observation_to_lerobot(obs)
+    actions = torch.tensor([[[0.1, 0.1, 0.2, 0.2]], [[0.1, 0.1, 0.9, 0.9]]])  # the second moves past |a| = 0.7
+    scores = {}
+    for objective in ("paper", "gain"):
+        policy = _policy(head="nc", planner_objective=objective).eval()
+        policy.model.head = _NowAndNext()
+        encoded = policy.encode_observation(batch)
+        scores[objective] = policy.scorer(policy.posterior(encoded), encoded)(actions)
+    assert torch.allclose(scores["gain"], torch.tensor([0.2, 0.2]), atol=1e-6)
+    assert torch.allclose(scores["paper"], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty

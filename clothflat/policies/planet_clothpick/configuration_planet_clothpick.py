@@ -41,7 +41,10 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     `iterations`, `elite_fraction`, `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std`
     (stop once the sampling distribution has collapsed below this std or the elites' scores tie; 0 runs
     every iteration); `mask_source` "env" (ClothMaskPick-MPC with the observed mask), "model" (the
-    decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32 or bf16 (autocast).
+    decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32 or bf16 (autocast);
+    `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
+    with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
+    penalty that forbids moves the oracle makes).
     Stop rule (`head` nc; off while `stop_gain` is None): when the planned action's predicted NC gain is
     below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
     nothing; `policy.stopped` says so).
@@ -96,6 +99,7 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     planner_stop_std: float = 1e-3
     mask_source: str = "env"
     planner_dtype: str = "fp32"
+    planner_objective: str = "paper"
     stop_gain: float | None = None
     stop_nc: float = 0.9
     seed: int = 0
@@ -107,7 +111,8 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value (also after planner overrides)."""
         choices = {"head": ("reward", "nc"), "latent": ("gaussian", "categorical"), "belief": ("reset", "filter"), "planner_returns": ("mean", "best"),
-                   "mask_source": ("env", "model", "none"), "planner_dtype": ("fp32", "bf16")}
+                   "mask_source": ("env", "model", "none"), "planner_dtype": ("fp32", "bf16"),
+                   "planner_objective": ("paper", "gain")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"planet_clothpick {name}={getattr(self, name)!r}; choose one of {allowed}")
@@ -126,6 +131,9 @@ class PlaNetClothPickConfig(PreTrainedConfig):
                 raise ValueError(f"planet_clothpick stop_gain={self.stop_gain!r} must be a finite NC change in [-1, 1]")
             if self.head != "nc":
                 raise ValueError(f"planet_clothpick stop_gain needs head='nc' (it predicts NC), got head={self.head!r}")
+        if self.planner_objective == "gain" and self.head != "nc":
+            raise ValueError(f"planet_clothpick planner_objective='gain' needs head='nc' (it predicts NC), "
+                             f"got head={self.head!r}")
         if not (math.isfinite(self.ranking_scale) and self.ranking_scale >= 0):
             raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale!r} must be a finite number >= 0")
         if self.ranking_scale > 0 and self.head != "nc":

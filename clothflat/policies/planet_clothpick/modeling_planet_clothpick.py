@@ -56,6 +56,12 @@ def no_op_action(mask: Tensor | None, device) -> Tensor:
     return torch.cat([best, best])[None]
 
 
+def expected_gain(nc_now: Tensor, out: Tensor) -> Tensor:
+    """(1 - P(mis-pick)) (NC' - NC now) from NC-head outputs (N, 2) [NC', mis-pick logit]: the NC an action
+    is expected to add (a mis-pick moves nothing)."""
+    return (1 - torch.sigmoid(out[:, 1].float())) * (out[:, 0].float().clamp(0, 1) - nc_now.float())
+
+
 class OneStepScorer:
     """Scores first actions (N, 1, 4) from one belief: everything that does not depend on the action
     (the state's share of the first layer, the GRU's hidden-state gates) is computed once; `head(actions)`
@@ -230,9 +236,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         nc_now = self.model.head(state.features())[0, 0].float()
         if float(nc_now) < c.stop_nc:
             return False
-        out = OneStepScorer(self.model, state, encoded, None).head(action[:, None].float())[0].float()
-        gain = (1 - torch.sigmoid(out[1])) * (out[0].clamp(0, 1) - nc_now)
-        return float(gain) < c.stop_gain
+        out = OneStepScorer(self.model, state, encoded, None).head(action[:, None].float())
+        return float(expected_gain(nc_now, out.float())[0]) < c.stop_gain
 
     def scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1) of the
@@ -255,6 +260,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         if self.config.head == "reward":
             return lambda out, action: out[:, 0]
         nc_now = self.model.head(state.features())[:, 0]
+        if self.config.planner_objective == "gain":
+            return lambda out, action: expected_gain(nc_now, out)
 
         def reward(out: Tensor, action: Tensor) -> Tensor:
             p_mispick = torch.sigmoid(out[:, 1].float())
