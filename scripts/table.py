@@ -1,9 +1,13 @@
 """Markdown tables for the benchmark scripts."""
 
 
+def markdown_table(header: list[str], rows: list[tuple]) -> str:
+    """`rows` under `header` as a Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
 def print_table(header: list[str], rows: list[tuple]) -> None:
     """Print `rows` under `header` as a Markdown table."""
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
-    for row in rows:
-        print("| " + " | ".join(str(cell) for cell in row) + " |")
+    print(markdown_table(header, rows))
