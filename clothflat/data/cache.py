@@ -27,17 +27,24 @@ SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observ
 
 
 class SequenceCache:
-    """Arrays of every frame of a dataset, with sequence sampling inside episodes."""
+    """Arrays of every frame of a dataset (memory-mapped `.npy` files, or arrays in memory), with sequence
+    sampling inside episodes."""
 
-    def __init__(self, folder: str | Path):
-        folder = Path(folder)
-        meta = json.loads((folder / "cache.json").read_text())
-        self.image_keys = tuple(meta["image_keys"])
-        self.arrays = {name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in meta["arrays"]}
+    def __init__(self, arrays: dict[str, np.ndarray], image_keys: tuple[str, ...]):
+        self.image_keys = tuple(image_keys)
+        self.arrays = arrays
         episode = np.asarray(self.arrays["episode_index"])
         starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
         self.episode_start = starts
         self.episode_length = np.diff(np.r_[starts, len(episode)])
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "SequenceCache":
+        """The cache written by `build_cache` into `folder`, memory-mapped."""
+        folder = Path(folder)
+        meta = json.loads((folder / "cache.json").read_text())
+        return cls({name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in meta["arrays"]},
+                   meta["image_keys"])
 
     def __len__(self) -> int:
         return len(self.arrays["action"])
@@ -76,7 +83,7 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
     folder = Path(folder) if folder else root / ".cache" / f"sequence-{digest}"
     stamp = folder / "cache.json"
     if stamp.exists() and json.loads(stamp.read_text()).get("digest") == digest:
-        return SequenceCache(folder)
+        return SequenceCache.load(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ds = LeRobotDataset(f"clothflat/{meta['name']}", root=root, video_backend=VIDEO_BACKEND)
     keys = [k for k, feature in IMAGE_FEATURE.items() if feature in ds.meta.features]
@@ -102,7 +109,7 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
         array.flush()
     stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,
                                  "arrays": sorted(arrays)}))
-    return SequenceCache(folder)
+    return SequenceCache.load(folder)
 
 
 def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],

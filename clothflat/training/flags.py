@@ -39,15 +39,26 @@ class TrainConfig:
     max_episodes: int = 0  # > 0: train on the first this many episodes of the train split (a data-size curve)
     siblings_root: str = ""  # a sibling-layout dataset (clothflat.data.siblings): its groups join every batch
     sibling_groups: int = 16  # sibling groups per batch when siblings_root is set
+    # the planner in the loop (clothflat.training.collect): every `collect_every` updates (0: never) from
+    # `collect_start` on, `collect_episodes` episodes of `collect_steps` steps acted by the model's planner
+    # join the data, as `collect_share` of every later batch's windows
+    collect_every: int = 0
+    collect_start: int = 0
+    collect_episodes: int = 20
+    collect_steps: int = 10
+    collect_share: float = 0.25
     policy: PreTrainedConfig | None = None
 
     def __post_init__(self) -> None:
         if self.policy is None:  # built in code without flags: the default policy type, on the CPU
             self.policy = PreTrainedConfig.get_choice_class(DEFAULT_POLICY)(device=DEFAULT_DEVICE)
-        for name, low in (("max_episodes", 0), ("sibling_groups", 1)):
+        for name, low in (("max_episodes", 0), ("sibling_groups", 1), ("collect_every", 0), ("collect_start", 0),
+                          ("collect_episodes", 1), ("collect_steps", 1)):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ValueError(f"train {name}={value!r} must be an integer >= {low}")
+        if not (isinstance(self.collect_share, (int, float)) and 0 < self.collect_share < 1):
+            raise ValueError(f"train collect_share={self.collect_share!r} must be a fraction in (0, 1)")
 
     def to_dict(self) -> dict:
         """JSON-ready fields, the policy config with its `type` (draccus's encoding)."""

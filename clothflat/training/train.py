@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
 
 CHECKPOINTS = "checkpoints"
@@ -53,9 +54,10 @@ def _step_seed(seed: int, step: int) -> int:
     return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
 
 
-def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -> Path:
+def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
+                    collected: PlannerEpisodes | None = None) -> Path:
     """checkpoints/<step>/pretrained_model (config.json, model.safetensors, the processors) and training_state
-    (optimizer, step); `checkpoints/last` points at the newest."""
+    (optimizer, step, the planner's collected episodes); `checkpoints/last` points at the newest."""
     ckpt = out / CHECKPOINTS / f"{step:06d}"
     tmp = ckpt.with_name(ckpt.name + ".tmp")
     policy.save_pretrained(tmp / "pretrained_model")
@@ -65,6 +67,8 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig) -
     (tmp / "training_state").mkdir(parents=True, exist_ok=True)
     save_optimizer_state(optimizer, tmp / "training_state")
     (tmp / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
+    if collected is not None:
+        collected.save(tmp / "training_state" / SAVED)
     if ckpt.exists():
         shutil.rmtree(ckpt)
     tmp.rename(ckpt)
@@ -117,9 +121,25 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     out.mkdir(parents=True, exist_ok=True)
     log = (out / "train_log.jsonl").open("a")
 
+    collected = PlannerEpisodes(keys) if cfg.collect_every else None
+    if collected is not None and cfg.resume:
+        saved = last / "training_state" / SAVED
+        if saved.exists():
+            collected.load(saved)
+        elif start > cfg.collect_start:
+            raise ValueError(f"--resume from update {start} with collect_start={cfg.collect_start}: {saved} is "
+                             "missing, so the episodes collected before it cannot be restored")
+        elif start == cfg.collect_start:  # a checkpoint of a run without collection: its first round is due now
+            collected.add(collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys)[0])
+
     def load(step: int):
         rng = np.random.default_rng([cfg.seed, step])
-        batch = cache_batch(cache, cfg.batch_size, c.sequence_length, rng, keys, episodes)
+        online = collected.cache if collected is not None else None
+        share = round(cfg.batch_size * cfg.collect_share) if online is not None else 0
+        batch = cache_batch(cache, cfg.batch_size - share, c.sequence_length, rng, keys, episodes)
+        if share:
+            extra = cache_batch(online, share, c.sequence_length, rng, keys)
+            batch = {k: torch.cat([batch[k], extra[k]]) for k in batch}
         if siblings is not None:
             batch.update(sibling_batch(siblings, cfg.sibling_groups, rng, c.input_keys, sibling_episodes))
         return batch
@@ -157,9 +177,18 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                 bar.set_postfix(loss=f"{float(loss.detach()):.1f}", reward=f"{terms['reward']:.4f}",
                                 wait=f"{data_s / max(data_s + model_s, 1e-9):.0%}")
                 data_s = model_s = 0.0
+            if collected is not None and done >= cfg.collect_start and (done - cfg.collect_start) % cfg.collect_every == 0:
+                round_index = (done - cfg.collect_start) // cfg.collect_every
+                records, summary = collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed,
+                                                 round_index, keys)
+                collected.add(records)
+                log.write(json.dumps({"step": done, "round": round_index, **summary}) + "\n")
+                if pending is not None:  # the next batch was drawn before this round: draw it again with it
+                    pending.result()
+                    pending = pool.submit(load, done)
             out_of_time = cfg.time_budget_s > 0 and time.perf_counter() - began > cfg.time_budget_s
             if done % cfg.save_freq == 0 or done == cfg.steps or out_of_time:
-                save_checkpoint(out, done, policy, optimizer, cfg)
+                save_checkpoint(out, done, policy, optimizer, cfg, collected)
             if evaluate is not None and cfg.eval_freq and done % cfg.eval_freq == 0:
                 policy.eval()
                 log.write(json.dumps({"step": done, "eval": evaluate(policy, done)}) + "\n")
