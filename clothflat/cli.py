@@ -89,10 +89,15 @@ def _dataset_augment(args: argparse.Namespace) -> None:
 
 
 def _train(args: argparse.Namespace, extra: list[str]) -> None:
-    from clothflat.training.flags import parse_train_flags
-    from clothflat.training.train import train
+    from clothflat.training.stock import stock_type, train_stock
 
-    out = train(parse_train_flags(extra))
+    if stock_type(extra):  # TD-MPC, ACT, ...: stock lerobot-train on a one-camera view
+        out = train_stock(extra)
+    else:
+        from clothflat.training.flags import parse_train_flags
+        from clothflat.training.train import train
+
+        out = train(parse_train_flags(extra))
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -9,6 +10,9 @@ import numpy as np
 from tqdm import tqdm
 
 from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.data.view import IMAGE as VIEW_IMAGE
+from clothflat.data.view import STATE as VIEW_STATE
+from clothflat.data.view import view_state
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
@@ -44,6 +48,52 @@ class CheckpointActor:
         return self.policy.select_action(observation_to_lerobot(obs))[0].cpu().numpy()
 
 
+class StockActor:
+    """A stock LeRobot policy checkpoint (TD-MPC, ACT, ...) trained by `clothflat train` on a view of the
+    data (clothflat.data.view): it sees the RGB image as `observation.image` and [NC, step / 20] as
+    `observation.state`, through the checkpoint's own pre- and post-processors."""
+
+    def __init__(self, path: str | Path, device: str = "cpu", seed: int = 0):
+        from lerobot.configs.policies import PreTrainedConfig
+        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+        config = PreTrainedConfig.from_pretrained(path)
+        image = config.input_features.get(VIEW_IMAGE)
+        if image is None or tuple(image.shape) != (3, 64, 64):
+            raise ValueError(f"{path}: a {config.type} checkpoint acts here only from a 64x64 RGB "
+                             f"{VIEW_IMAGE} (a clothflat rgb view); its inputs are {sorted(config.input_features)}")
+        config.device = device
+        self.policy = get_policy_class(config.type).from_pretrained(path, config=config).to(device).eval()
+        self.pre, self.post = make_pre_post_processors(config, pretrained_path=str(path))
+        self.device = device
+        self.parameters = sum(p.numel() for p in self.policy.parameters())
+        self.seed, self.step = seed, 0
+
+    def reset(self) -> None:
+        """A new episode: the policy's queues cleared, the clock at 0, torch's generator at the seed (the
+        stock planners sample from it)."""
+        import torch
+
+        self.policy.reset()
+        self.step = 0
+        torch.manual_seed(self.seed)
+
+    def __call__(self, obs: dict, info: dict) -> np.ndarray:
+        import torch
+
+        image = torch.from_numpy(np.ascontiguousarray(obs["rgb"])).permute(2, 0, 1).float()[None] / 255.0
+        state = torch.from_numpy(view_state(info["nc"], self.step))[None]
+        self.step += 1
+        with torch.no_grad():
+            action = self.post(self.policy.select_action(self.pre({VIEW_IMAGE: image, VIEW_STATE: state})))
+        return np.clip(action[0].cpu().numpy().astype(np.float64), -1, 1)
+
+
+def checkpoint_type(model_dir: Path) -> str:
+    """The policy type named in a checkpoint's config.json."""
+    return json.loads((Path(model_dir) / "config.json").read_text()).get("type", "")
+
+
 def checkpoint_dir(spec: str) -> Path | None:
     """The model folder of a checkpoint spec (`pretrained:NAME`, a checkpoint folder or its
     pretrained_model), or None for a scripted name or `no-op`; a path that does not exist is refused."""
@@ -63,6 +113,10 @@ def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
     """A scripted policy by name, `no-op`, a checkpoint folder (pretrained_model or its parent) or a
     shipped model (`pretrained:NAME`). Planner overrides apply to checkpoints only."""
     model_dir = checkpoint_dir(spec)
+    if model_dir is not None and checkpoint_type(model_dir) != PlaNetClothPickPolicy.name:
+        if overrides:
+            raise ValueError(f"planner options {sorted(overrides)} apply to planet_clothpick checkpoints only")
+        return StockActor(model_dir, device, seed)
     if model_dir is not None:
         return CheckpointActor(model_dir, device, **overrides)
     if overrides:

@@ -1,0 +1,79 @@
+"""Stock LeRobot baselines (TD-MPC, ACT behaviour cloning) through `clothflat train` and `clothflat eval`:
+the one-camera view, episode selection, falling losses, reloaded actors and refused presets."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from clothflat.data.view import write_view
+from clothflat.eval.runner import StockActor, make_actor
+from clothflat.training.stock import LOG, selected_episodes, stock_type, train_stock
+
+TINY = {
+    "tdmpc": {"latent_dim": 16, "mlp_dim": 32, "image_encoder_hidden_dim": 8, "state_encoder_hidden_dim": 16,
+              "horizon": 2, "n_gaussian_samples": 32, "n_pi_samples": 4, "cem_iterations": 2, "n_elites": 8, "n_action_repeats": 1},
+    "act": {"chunk_size": 1, "n_action_steps": 1, "pretrained_backbone_weights": None, "dim_model": 32,
+            "n_heads": 2, "dim_feedforward": 64, "n_encoder_layers": 1, "use_vae": False, "optimizer_lr": 1e-3},
+}
+
+
+def test_view_keeps_one_camera_and_the_state(dataset, tmp_path):
+    view = write_view(dataset, tmp_path / "view")
+    ds, src = LeRobotDataset("clothflat/view", root=view), LeRobotDataset("clothflat/unit", root=dataset)
+    assert sorted(k for k in ds.meta.features if k.startswith("observation")) == ["observation.image",
+                                                                                 "observation.state"]
+    for i in (0, 5, len(src) - 1):
+        a, b = ds[i], src[i]
+        assert torch.equal(a["observation.image"], b["observation.images.rgb"])
+        assert torch.allclose(a["observation.state"], torch.stack([b["observation.nc"], b["frame_index"] / 20.0]))
+        assert torch.equal(a["action"], b["action"])
+    with pytest.raises(FileExistsError, match="exists"):
+        write_view(dataset, view)
+    with pytest.raises(ValueError, match="image='ir'"):
+        write_view(dataset, tmp_path / "v2", image="ir")
+
+
+def _preset(tmp_path, kind: str, **clothflat) -> str:
+    path = tmp_path / f"{kind}.json"
+    path.write_text(json.dumps({"batch_size": 4, "num_workers": 0, "log_freq": 5, "save_freq": 30, "seed": 0,
+                                "wandb": {"enable": False},
+                                "policy": {"type": kind, "device": "cpu", "push_to_hub": False, **TINY[kind]},
+                                "clothflat": {"view": "rgb", **clothflat}}))
+    return str(path)
+
+
+@pytest.mark.parametrize("kind, policies", [("tdmpc", None), ("act", ["corner-pull"])])
+def test_stock_baseline_trains_and_acts(dataset, tmp_path, env, kind, policies):
+    options = {"policies": policies} if policies else {}
+    argv = [f"--config_path={_preset(tmp_path, kind, **options)}", f"--dataset.root={dataset}", "--steps=30",
+            f"--output_dir={tmp_path / kind}"]
+    assert stock_type(argv) == kind
+    out = train_stock(argv)
+    losses = [float(v) for v in re.findall(r" loss:([0-9.]+)", (out / LOG).read_text())]
+    assert len(losses) == 6 and losses[-1] < losses[0], losses
+    saved = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "train_config.json").read_text())
+    assert saved["dataset"]["episodes"] == selected_episodes(dataset, policies)
+    obs, info = env.reset(seed=2)
+    actions = []
+    for _ in range(2):  # two loads of the checkpoint, each reset to the same seed, act the same
+        actor = make_actor(str(out / "checkpoints" / "last"), seed=0)
+        assert isinstance(actor, StockActor)
+        actor.reset()
+        actions.append([actor(obs, info) for _ in range(2)])
+    assert np.array_equal(np.array(actions[0]), np.array(actions[1]))
+    assert np.all(np.abs(actions[0]) <= 1) and np.isfinite(actions[0]).all()
+    with pytest.raises(ValueError, match="planner options"):
+        make_actor(str(out / "checkpoints" / "last"), seed=0, population=10)
+
+
+def test_bad_presets_are_refused_by_name(dataset, tmp_path):
+    with pytest.raises(ValueError, match="'fold-everything'"):
+        train_stock([f"--config_path={_preset(tmp_path, 'act', policies=['fold-everything'])}",
+                     f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'x'}"])
+    with pytest.raises(ValueError, match="'camera'"):
+        train_stock([f"--config_path={_preset(tmp_path, 'tdmpc', camera='left')}", f"--dataset.root={dataset}",
+                     f"--output_dir={tmp_path / 'y'}"])
