@@ -2,7 +2,9 @@
 # The [learning] levers at one budget: train `cpu-small` (today's recipe), the paper's configuration (reward
 # head, paper loss weights, reset belief), `cpu-small` with action-local conditioning, and action-local with
 # sibling groups and the ranking loss (on the first 1,000 episodes of `small` plus `siblings`: 60 minutes of
-# generation on 2 cores), two at a time, one core each, MINUTES of wall clock each; then evaluate
+# generation on 2 cores), and action-local with the planner in the loop (from update 3,000 on, 16 episodes of
+# 10 steps acted by the model's own ClothMaskPick-MPC every 500 updates, a quarter of every later batch),
+# two at a time, one core each, MINUTES of wall clock each; then evaluate
 # ClothMaskPick-MPC with and without the stop rule on the eval bank and on a held-out bank built from
 # another seed (never tuned on), the oracle and doing nothing on both, and the within-state ranking check.
 #   scripts/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
@@ -26,8 +28,10 @@ done
 declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true"
   [paper-config]="--policy.head=reward --policy.reward_scale=1.0 --policy.prior_reward_scale=0.1 --policy.belief=reset"
   [local-rank]="--policy.action_local=true --policy.ranking_scale=10 --max_episodes=1000 --siblings_root=$siblings
-    --sibling_groups=32")
-for run in cpu-small cpu-small-local paper-config local-rank; do
+    --sibling_groups=32"
+  [local-collect]="--policy.action_local=true --collect_start=3000 --collect_every=500 --collect_episodes=16
+    --collect_steps=10 --collect_share=0.25")
+for run in cpu-small cpu-small-local paper-config local-rank local-collect; do
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \
     --dataset.root="$data" --output_dir="$out/$run" --policy.device=cpu --time_budget_s=$((minutes * 60)) \
@@ -47,8 +51,10 @@ evaluate() {  # label policy states ["KEY=VALUE ..." planner overrides]
 mkdir -p "$out/results"
 held="$heldout:eval" local="$out/cpu-small-local/checkpoints/last" ref="$out/cpu-small/checkpoints/last"
 rank="$out/local-rank/checkpoints/last" paper="$out/paper-config/checkpoints/last"
+collect="$out/local-collect/checkpoints/last"
 jobs_list=(  # the bar's rows first: the best recipes and the two references on both banks, then single levers
   "eval/CMP-local-rank-stop|$rank|eval|$stop" "heldout/CMP-local-rank-stop|$rank|$held|$stop"
+  "eval/CMP-local-collect-stop|$collect|eval|$stop" "heldout/CMP-local-collect-stop|$collect|$held|$stop"
   "eval/CMP-paper-config|$paper|eval|" "heldout/CMP-paper-config|$paper|$held|"
   "eval/CMP-local-stop|$local|eval|$stop" "eval/CMP-cpu-small|$ref|eval|"
   "heldout/CMP-local-stop|$local|$held|$stop" "heldout/CMP-cpu-small|$ref|$held|"
