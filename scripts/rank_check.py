@@ -6,7 +6,7 @@ state for its true paper reward and NC change, and compares the model's one-step
 belief): the planner's score against the true reward, and the head's output (next NC, or the reward)
 against the true NC change, by Spearman correlation within each state, and the true reward and NC change
 of the model's favourite (by the paper's reward, and by the expected NC gain of `planner_objective=gain`)
-against the mean and the best candidate. Prints one row per checkpoint; a
+against the mean and the best candidate, and the true NC change of the action its own CEM plans there. Prints one row per checkpoint; a
 checkpoint spec `A+B` is an ensemble, scored by the mean (or, with `--ensemble min`, the minimum) of its
 members' scores and heads.
 
@@ -66,6 +66,19 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     return scorer(actions).numpy(), head[:, 0].numpy(), gain.numpy()
 
 
+def planned_change(env: ClothFlattenEnv, state: dict, actors: list, obs: dict, info: dict) -> float:
+    """The true NC change of the action the checkpoint's own planner (its CEM, its acting settings, from a
+    fresh belief) picks in this state: the search's favourite, not the favourite of a candidate list."""
+    actor = actors[0]
+    actor.reset()
+    action = np.asarray(actor(obs, info), dtype=np.float64)
+    if getattr(actor, "stopped", False):
+        return 0.0  # the stop rule leaves the cloth alone
+    _, before = env.reset(options={"state": state})
+    _, _, _, _, after = env.step(action)
+    return after["nc"] - before["nc"]
+
+
 def predict_spec(actors: list, obs: dict, candidates: np.ndarray, combine: str) -> tuple[np.ndarray, ...]:
     """`predict` for one checkpoint or an ensemble: members' scores and heads combined by mean or min."""
     predictions = zip(*(predict(actor.policy, obs, candidates) for actor in actors))
@@ -87,8 +100,8 @@ def main() -> None:
     states = [int(i) for t in args.tiers for i in np.flatnonzero(bank.tier == t)[: args.per_tier]]
     loaded = {path: make_actor(path, args.seed) for spec in args.checkpoints for path in spec.split("+")}
     actors = [[loaded[path] for path in spec.split("+")] for spec in args.checkpoints]
-    rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": [], "gain_change": []}
-            for path in args.checkpoints}
+    rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": [], "gain_change": [],
+                   "planned": []} for path in args.checkpoints}
     reference = {"mean": [], "best": [], "oracle": []}
     for k, index in enumerate(tqdm(states, desc="states", unit="state")):
         obs, info = env.reset(options={"state": bank[index]})
@@ -107,14 +120,16 @@ def main() -> None:
             row["gain_change"].append(change[int(np.argmax(gain))] if np.isfinite(gain).all() else np.nan)
             row["rho_reward"].append(spearman(score, reward)), row["rho_change"].append(spearman(head, change))
             row["reward"].append(reward[favourite]), row["change"].append(change[favourite])
+            row["planned"].append(planned_change(env, bank[index], actor, obs, info) if len(actor) == 1 else np.nan)
     print(f"{len(states)} states (tiers {args.tiers}), {args.candidates} candidates + the oracle's each")
     table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
               f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
     table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
-               f"{np.mean(r['change']):+.3f}", f"{np.mean(r['gain_change']):+.3f}") for p, r in rows.items()]
-    table = [row if len(row) == 6 else (*row, "-") for row in table]
+               f"{np.mean(r['change']):+.3f}", f"{np.mean(r['gain_change']):+.3f}", f"{np.mean(r['planned']):+.3f}")
+              for p, r in rows.items()]
+    table = [row if len(row) == 7 else (*row, "-", "-") for row in table]
     print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
-                 "true ΔNC of pick", "true ΔNC of gain pick"], table)
+                 "true ΔNC of pick", "true ΔNC of gain pick", "true ΔNC of CEM's plan"], table)
 
 
 if __name__ == "__main__":
