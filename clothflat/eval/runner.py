@@ -53,7 +53,9 @@ class StockActor:
     data (clothflat.data.view): it sees the RGB image as `observation.image` and [NC, step / 20] as
     `observation.state`, through the checkpoint's own pre- and post-processors."""
 
-    def __init__(self, path: str | Path, device: str = "cpu", seed: int = 0):
+    OPTIONS = ("mask_pick",)  # `--planner` options a stock checkpoint takes
+
+    def __init__(self, path: str | Path, device: str = "cpu", seed: int = 0, mask_pick: bool = False):
         from lerobot.configs.policies import PreTrainedConfig
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -68,6 +70,29 @@ class StockActor:
         self.device = device
         self.parameters = sum(p.numel() for p in self.policy.parameters())
         self.seed, self.step = seed, 0
+        self.mask: np.ndarray | None = None
+        if mask_pick:
+            if config.type != "tdmpc":
+                raise ValueError(f"mask_pick restricts a planner's samples: {config.type} does not plan")
+            self._restrict_picks_to_mask()
+
+    def _restrict_picks_to_mask(self) -> None:
+        """ClothMaskPick for TD-MPC's own CEM: a sampled sequence whose first pick (unnormalised by the
+        checkpoint's post-processor) is off the current observation's cloth mask gets no value, so it is
+        never an elite (unless no sample is on the mask)."""
+        import torch
+
+        from clothflat.planning.cem import on_mask
+
+        value_of = self.policy.estimate_value
+
+        def estimate_value(z, actions):  # actions (horizon, samples, batch, 4), the policy's normalised space
+            value = value_of(z, actions)
+            picks = self.post(actions[0].reshape(-1, 4))[:, :2].to(value.device)
+            on = on_mask(picks, torch.from_numpy(self.mask).to(value.device)).reshape(value.shape)
+            return value.masked_fill(~on, -1e9) if bool(on.any()) else value
+
+        self.policy.estimate_value = estimate_value
 
     def reset(self) -> None:
         """A new episode: the policy's queues cleared, the clock at 0, torch's generator at the seed (the
@@ -84,6 +109,7 @@ class StockActor:
         image = torch.from_numpy(np.ascontiguousarray(obs["rgb"])).permute(2, 0, 1).float()[None] / 255.0
         state = torch.from_numpy(view_state(info["nc"], self.step))[None]
         self.step += 1
+        self.mask = np.asarray(obs["mask"], bool)
         with torch.no_grad():
             action = self.post(self.policy.select_action(self.pre({VIEW_IMAGE: image, VIEW_STATE: state})))
         return np.clip(action[0].cpu().numpy().astype(np.float64), -1, 1)
@@ -114,9 +140,11 @@ def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
     shipped model (`pretrained:NAME`). Planner overrides apply to checkpoints only."""
     model_dir = checkpoint_dir(spec)
     if model_dir is not None and checkpoint_type(model_dir) != PlaNetClothPickPolicy.name:
-        if overrides:
-            raise ValueError(f"planner options {sorted(overrides)} apply to planet_clothpick checkpoints only")
-        return StockActor(model_dir, device, seed)
+        unknown = sorted(set(overrides) - set(StockActor.OPTIONS))
+        if unknown:
+            raise ValueError(f"planner options {unknown} apply to planet_clothpick checkpoints only "
+                             f"(a stock checkpoint takes {', '.join(StockActor.OPTIONS)})")
+        return StockActor(model_dir, device, seed, **overrides)
     if model_dir is not None:
         return CheckpointActor(model_dir, device, **overrides)
     if overrides:

@@ -68,6 +68,17 @@ def test_stock_baseline_trains_and_acts(dataset, tmp_path, env, kind, policies):
     assert np.all(np.abs(actions[0]) <= 1) and np.isfinite(actions[0]).all()
     with pytest.raises(ValueError, match="planner options"):
         make_actor(str(out / "checkpoints" / "last"), seed=0, population=10)
+    if kind == "tdmpc":  # ClothMaskPick inside TD-MPC's CEM: the pick lands on the cloth
+        masked = make_actor(str(out / "checkpoints" / "last"), seed=0, mask_pick=True)
+        masked.reset()
+        for step in range(3):
+            action = masked(obs, info)
+            col, row = (int((action[i] + 1) * 32) for i in (0, 1))
+            assert obs["mask"][min(row, 63), min(col, 63)], (step, action)
+            obs, _, _, _, info = env.step(action)
+    else:
+        with pytest.raises(ValueError, match="does not plan"):
+            make_actor(str(out / "checkpoints" / "last"), seed=0, mask_pick=True)
 
 
 def test_bad_presets_are_refused_by_name(dataset, tmp_path):
