@@ -6,6 +6,7 @@ mujoco take seconds to import, and `clothflat --help`, `--version` or `states in
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import sys
 from pathlib import Path
@@ -91,6 +92,19 @@ def _dataset_augment(args: argparse.Namespace) -> None:
 def _train(args: argparse.Namespace, extra: list[str]) -> None:
     from clothflat.training.stock import stock_type, train_stock
 
+    nproc = [a for a in extra if a.startswith("--nproc=")]
+    if nproc:  # data-parallel ranks on this machine, rendezvous on loopback
+        from clothflat.training.distributed import launch
+
+        try:
+            count = int(nproc[-1].split("=", 1)[1])
+        except ValueError:
+            raise SystemExit(f"clothflat train: {nproc[-1]}: expected an integer") from None
+        code = launch(count, [a for a in extra if not a.startswith("--nproc=")])
+        if code:
+            raise SystemExit(code)
+        return
+
     if stock_type(extra):  # TD-MPC, ACT, ...: stock lerobot-train on a one-camera view
         out = train_stock(extra)
     else:
@@ -98,6 +112,8 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
         from clothflat.training.train import train
 
         out = train(parse_train_flags(extra))
+    if os.environ.get("RANK", "0") != "0":
+        return  # under torchrun, rank 0 reports
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
 
 

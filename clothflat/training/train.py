@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.training import distributed
 from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
 
@@ -50,8 +51,9 @@ def make_policy(config, device: str):
     return get_policy_class(config.type)(config).to(device)
 
 
-def _step_seed(seed: int, step: int) -> int:
-    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+def _step_seed(seed: int, step: int, rank: int = 0, world: int = 1) -> int:
+    key = [seed, step] if world == 1 else [seed, step, rank]
+    return int(np.random.SeedSequence(key).generate_state(1)[0])
 
 
 def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
@@ -84,7 +86,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
 
     root = Path(cfg.dataset_root)
     out = Path(cfg.output_dir)
-    device = device or cfg.policy.device or "cpu"
+    device = distributed.rank_device(device or cfg.policy.device or "cpu")
     last = out / CHECKPOINTS / "last"
     start = 0
     if cfg.resume:
@@ -97,6 +99,14 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             raise ValueError(f"{out} already holds checkpoints; pass --resume=true or another --output_dir")
         torch.manual_seed(cfg.seed)
         policy = make_policy(cfg.policy, device)
+    rank, world = distributed.init(device)
+    if world > 1:
+        if cfg.collect_every:
+            raise ValueError(f"collect_every={cfg.collect_every}: the planner in the loop runs in one process, "
+                             f"not under torchrun ({world} ranks)")
+        distributed.broadcast_parameters(policy)
+    main = rank == 0
+    progress = progress and main
     c = policy.config
     preset = c.get_optimizer_preset()
     optimizer = preset.build(policy.get_optim_params())
@@ -106,7 +116,11 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
         raise ValueError(f"--dataset.root={root} holds sibling groups, not sequences: pass it as --siblings_root")
     if cfg.siblings_root and dataset_layout(Path(cfg.siblings_root)) != "siblings":
         raise ValueError(f"--siblings_root={cfg.siblings_root} is not a sibling dataset (datasets/siblings.yaml)")
+    if world > 1 and not main:
+        distributed.barrier()  # rank 0 decodes the cache first, the others then open it
     cache = build_cache(root, progress=progress)
+    if world > 1 and main:
+        distributed.barrier()
     episodes = train_split(root)
     if episodes is None:
         episodes = np.arange(cache.num_episodes)
@@ -119,7 +133,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
     amp = torch.autocast(torch.device(device).type, dtype=torch.bfloat16) if c.use_amp else contextlib.nullcontext()
     out.mkdir(parents=True, exist_ok=True)
-    log = (out / "train_log.jsonl").open("a")
+    log = (out / "train_log.jsonl").open("a") if main else None
 
     collected = PlannerEpisodes(keys) if cfg.collect_every else None
     if collected is not None and cfg.resume:
@@ -133,7 +147,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             collected.add(collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys)[0])
 
     def load(step: int):
-        rng = np.random.default_rng([cfg.seed, step])
+        rng = np.random.default_rng([cfg.seed, step] if world == 1 else [cfg.seed, step, rank])
         online = collected.cache if collected is not None else None
         share = round(cfg.batch_size * cfg.collect_share) if online is not None else 0
         batch = cache_batch(cache, cfg.batch_size - share, c.sequence_length, rng, keys, episodes)
@@ -157,12 +171,14 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             if step + 1 < cfg.steps:
                 pending = pool.submit(load, step + 1)
             t1 = time.perf_counter()
-            torch.manual_seed(_step_seed(cfg.seed, step))
+            torch.manual_seed(_step_seed(cfg.seed, step, rank, world))
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with amp:
                 loss, terms = policy.forward(batch)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if world > 1:
+                distributed.average_gradients(policy, world)
             grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), preset.grad_clip_norm)
             optimizer.step()
             t2 = time.perf_counter()
@@ -170,10 +186,12 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             model_s += t2 - t1
             done = step + 1
             if done % cfg.log_freq == 0 or done == cfg.steps:
-                record = {"step": done, "loss": float(loss.detach()), **terms, "grad_norm": float(grad_norm),
-                          "data_wait_s": data_s, "model_s": model_s}
-                log.write(json.dumps(record) + "\n")
-                log.flush()
+                value = float(loss.detach()) if world == 1 else distributed.mean(float(loss.detach()), device)
+                record = {"step": done, "loss": value, **terms, "grad_norm": float(grad_norm),
+                          "data_wait_s": data_s, "model_s": model_s, **({"ranks": world} if world > 1 else {})}
+                if main:
+                    log.write(json.dumps(record) + "\n")
+                    log.flush()
                 bar.set_postfix(loss=f"{float(loss.detach()):.1f}", reward=f"{terms['reward']:.4f}",
                                 wait=f"{data_s / max(data_s + model_s, 1e-9):.0%}")
                 data_s = model_s = 0.0
@@ -187,14 +205,25 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                     pending.result()
                     pending = pool.submit(load, done)
             out_of_time = cfg.time_budget_s > 0 and time.perf_counter() - began > cfg.time_budget_s
-            if done % cfg.save_freq == 0 or done == cfg.steps or out_of_time:
+            if world > 1 and cfg.time_budget_s > 0:
+                out_of_time = distributed.any_rank(out_of_time, device)
+            if main and (done % cfg.save_freq == 0 or done == cfg.steps or out_of_time):
                 save_checkpoint(out, done, policy, optimizer, cfg, collected)
-            if evaluate is not None and cfg.eval_freq and done % cfg.eval_freq == 0:
+            if main and evaluate is not None and cfg.eval_freq and done % cfg.eval_freq == 0:
                 policy.eval()
                 log.write(json.dumps({"step": done, "eval": evaluate(policy, done)}) + "\n")
                 policy.train()
             if out_of_time:
-                log.write(json.dumps({"step": done, "stopped": f"time budget {cfg.time_budget_s:.0f} s"}) + "\n")
+                if main:
+                    log.write(json.dumps({"step": done, "stopped": f"time budget {cfg.time_budget_s:.0f} s"}) + "\n")
                 break
-    log.close()
+    if world > 1:
+        synced = distributed.in_sync(policy, device)
+        if main:
+            log.write(json.dumps({"ranks": world, "ranks_in_sync": synced}) + "\n")
+        distributed.close()
+        if not synced:
+            raise RuntimeError(f"the {world} ranks ended with different weights")
+    if main:
+        log.close()
     return out
