@@ -144,7 +144,9 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             raise ValueError(f"--resume from update {start} with collect_start={cfg.collect_start}: {saved} is "
                              "missing, so the episodes collected before it cannot be restored")
         elif start == cfg.collect_start:  # a checkpoint of a run without collection: its first round is due now
-            collected.add(collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys)[0])
+            records, first_round = collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys)
+            collected.add(records)
+            log.write(json.dumps({"step": start, "round": 0, **first_round}) + "\n")
 
     def load(step: int):
         rng = np.random.default_rng([cfg.seed, step] if world == 1 else [cfg.seed, step, rank])
