@@ -87,7 +87,8 @@ class _Flags(TrainConfig):
     policy: PreTrainedConfig = None  # type: ignore[assignment]  # always given: parse_train_flags names a type
 
 
-def _flag_map(argv: list[str]) -> dict[str, str]:
+def flag_map(argv: list[str]) -> dict[str, str]:
+    """`--name=value` flags as {name: value}; anything else is refused."""
     flags = {}
     for arg in argv:
         if not arg.startswith("--") or "=" not in arg:
@@ -127,7 +128,7 @@ def parse_train_flags(argv: list[str]) -> TrainConfig:
     """Parse `--steps=100 --policy.type=planet_clothpick --policy.device=cpu --dataset.root=DIR ...`;
     `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first.
     Any registered policy type trains; errors are ValueErrors that name the flag and its value."""
-    flags = _flag_map(argv)
+    flags = flag_map(argv)
     config_path = flags.get("config_path")
     file_policy: dict = {}
     if config_path:

@@ -18,20 +18,11 @@ from pathlib import Path
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import EPISODES_META
 from clothflat.data.view import write_view
+from clothflat.training.flags import flag_map
 
 STOCK_TYPES = ("tdmpc", "act", "diffusion", "vqbet")
 SECTION = "clothflat"
 LOG = "lerobot_train.log"  # lerobot-train's output, kept in the output folder (losses at every log_freq)
-
-
-def _flags(argv: list[str]) -> dict[str, str]:
-    out = {}
-    for arg in argv:
-        if not arg.startswith("--") or "=" not in arg:
-            raise ValueError(f"flag {arg!r}: expected --name=value")
-        key, value = arg[2:].split("=", 1)
-        out[key] = value
-    return out
 
 
 def _preset(flags: dict[str, str]) -> dict:
@@ -49,7 +40,7 @@ def _preset(flags: dict[str, str]) -> dict:
 
 def stock_type(argv: list[str]) -> str | None:
     """The stock LeRobot policy type that `argv` (flags and `--config_path`) trains, or None for others."""
-    flags = _flags(argv)
+    flags = flag_map(argv)
     kind = flags.get("policy.type") or (_preset(flags).get("policy") or {}).get("type")
     return kind if kind in STOCK_TYPES else None
 
@@ -78,7 +69,7 @@ def selected_episodes(root: Path, policies: list[str] | None) -> list[int]:
 
 def train_stock(argv: list[str]) -> Path:
     """Run stock `lerobot-train` for the preset and flags in `argv`; returns the output folder."""
-    flags = _flags(argv)
+    flags = flag_map(argv)
     preset = _preset(flags)
     options = preset.pop(SECTION, {}) or {}
     unknown = sorted(set(options) - {"view", "policies"})
