@@ -57,6 +57,7 @@ def main() -> None:
     ax.axhline(rows[0]["nc0"], color="grey", linestyle=":", label="doing nothing (NC0)")
     ax.set(xscale="log", xlabel="training episodes (log scale)", ylabel="normalised coverage, all tiers",
            title=f"ClothMaskPick-MPC, fixed updates, {rows[0]['states']} eval states", ylim=(0, 1.05))
+    ax.minorticks_off()
     ax.set_xticks(x, [str(v) for v in x])
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
