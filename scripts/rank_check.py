@@ -66,6 +66,12 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     return scorer(actions).numpy(), head[:, 0].numpy(), gain.numpy()
 
 
+def signed(values: list[float]) -> str:
+    """The mean with its sign, or '-' where it is undefined (NaN: a reward head, an ensemble)."""
+    mean = float(np.mean(values))
+    return f"{mean:+.3f}" if np.isfinite(mean) else "-"
+
+
 def planned_change(env: ClothFlattenEnv, state: dict, actors: list, obs: dict, info: dict) -> float:
     """The true NC change of the action the checkpoint's own planner (its CEM, its acting settings, from a
     fresh belief) picks in this state: the search's favourite, not the favourite of a candidate list."""
@@ -125,7 +131,7 @@ def main() -> None:
     table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
               f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
     table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
-               f"{np.mean(r['change']):+.3f}", f"{np.mean(r['gain_change']):+.3f}", f"{np.mean(r['planned']):+.3f}")
+               f"{np.mean(r['change']):+.3f}", signed(r["gain_change"]), signed(r["planned"]))
               for p, r in rows.items()]
     table = [row if len(row) == 7 else (*row, "-", "-") for row in table]
     print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
