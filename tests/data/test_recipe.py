@@ -3,7 +3,7 @@ from collections import Counter
 
 import pytest
 
-from clothflat.data.recipe import RecipeError, parse_recipe
+from clothflat.data.recipe import RecipeError, load_recipe, parse_recipe
 
 from ..conftest import SMALL_RECIPE
 
@@ -71,3 +71,19 @@ def test_plan_is_deterministic_with_exact_proportions_and_a_test_split():
 def test_round_trip_through_to_dict(recipe):
     assert parse_recipe(recipe.to_dict()) == recipe
     assert parse_recipe(recipe.to_dict()).content_hash() == recipe.content_hash()
+
+
+def test_the_mix56k_slice_keeps_the_mixtures_proportions():
+    full, slice_ = load_recipe("mix56k"), load_recipe("mix56k-20")
+    assert slice_.episodes * 20 == full.episodes and slice_.test_episodes * 20 == full.test_episodes
+
+    def shares(recipe):
+        counts = {}
+        for spec in recipe.plan():
+            key = (spec.group, spec.policy)
+            counts[key] = counts.get(key, 0) + 1
+        return {k: v / recipe.episodes for k, v in counts.items()}
+
+    a, b = shares(full), shares(slice_)
+    assert a.keys() == b.keys()
+    assert max(abs(a[k] - b[k]) for k in a) < 0.002, {k: (a[k], b[k]) for k in a}
