@@ -88,3 +88,21 @@ def test_bad_presets_are_refused_by_name(dataset, tmp_path):
     with pytest.raises(ValueError, match="'camera'"):
         train_stock([f"--config_path={_preset(tmp_path, 'tdmpc', camera='left')}", f"--dataset.root={dataset}",
                      f"--output_dir={tmp_path / 'y'}"])
+
+
+@pytest.mark.parametrize("preset", ["tdmpc-cpu", "tdmpc", "bc-act-cpu", "bc-act"])
+def test_shipped_stock_presets_are_valid_configs(preset):
+    from pathlib import Path
+
+    from lerobot.configs.policies import PreTrainedConfig
+
+    path = Path(__file__).resolve().parents[2] / "policies" / f"{preset}.json"
+    data = json.loads(path.read_text())
+    kind = stock_type([f"--config_path={path}"])
+    fields = {k: v for k, v in data["policy"].items() if k != "type"}
+    config = PreTrainedConfig.get_choice_class(kind)(**fields)  # the policy's own checks run here
+    assert config.type == kind and set(data["clothflat"]) <= {"view", "policies"}
+    if kind == "act":
+        assert config.pretrained_backbone_weights is None  # nothing may be downloaded
+    if kind == "tdmpc":
+        assert config.n_action_repeats == 1
