@@ -6,8 +6,8 @@ mujoco take seconds to import, and `clothflat --help`, `--version` or `states in
 from __future__ import annotations
 
 import argparse
-import os
 import json
+import os
 import sys
 from pathlib import Path
 

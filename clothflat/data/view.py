@@ -69,8 +69,9 @@ def write_view(src: str | Path, out: str | Path, image: str = "rgb") -> Path:
     info.features = {columns[k]: v for k, v in info.features.items() if k in columns}
     info.features[STATE] = {"dtype": "float32", "shape": [2], "names": STATE_NAMES}
     write_info(info, tmp)
-    stats = {columns[k]: v for k, v in load_stats(src).items() if k in columns}
-    stats[STATE] = _state_stats(stats[STATE], load_stats(src)["frame_index"])
+    source_stats = load_stats(src)
+    stats = {columns[k]: v for k, v in source_stats.items() if k in columns}
+    stats[STATE] = _state_stats(stats[STATE], source_stats["frame_index"])
     write_stats(stats, tmp)
     meta = src / "meta" / "clothflat.json"
     if meta.exists():

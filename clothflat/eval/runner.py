@@ -67,7 +67,6 @@ class StockActor:
         config.device = device
         self.policy = get_policy_class(config.type).from_pretrained(path, config=config).to(device).eval()
         self.pre, self.post = make_pre_post_processors(config, pretrained_path=str(path))
-        self.device = device
         self.parameters = sum(p.numel() for p in self.policy.parameters())
         self.seed, self.step = seed, 0
         self.mask: np.ndarray | None = None

@@ -102,6 +102,7 @@ def collect_round(policy, episodes: int, steps: int, seed: int, round_index: int
             final.append(info["nc"])
             records.append(record.arrays())
     finally:
+        env.close()
         policy.config.stop_gain = stop_gain
         policy.train(was_training)
     return records, {"collect_s": time.perf_counter() - began, "collect_nc0": float(np.mean(first)),

@@ -124,6 +124,14 @@ def _blame(err: Exception, flags: dict[str, str], config_path: str | None) -> st
     return str(err)
 
 
+def load_config_file(path: str):
+    """The JSON in a `--config_path` file; an unreadable or malformed file is refused by its path."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"--config_path={path}: {err}") from None
+
+
 def parse_train_flags(argv: list[str]) -> TrainConfig:
     """Parse `--steps=100 --policy.type=planet_clothpick --policy.device=cpu --dataset.root=DIR ...`;
     `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first.
@@ -132,10 +140,7 @@ def parse_train_flags(argv: list[str]) -> TrainConfig:
     config_path = flags.get("config_path")
     file_policy: dict = {}
     if config_path:
-        try:
-            data = json.loads(Path(config_path).read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"--config_path={config_path}: {err}") from None
+        data = load_config_file(config_path)
         file_policy = data.get("policy") or {} if isinstance(data, dict) else {}
     args = list(argv)
     if "policy.type" not in flags and "type" not in file_policy:

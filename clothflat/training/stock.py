@@ -18,7 +18,7 @@ from pathlib import Path
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import EPISODES_META
 from clothflat.data.view import write_view
-from clothflat.training.flags import flag_map
+from clothflat.training.flags import flag_map, load_config_file
 
 STOCK_TYPES = ("tdmpc", "act", "diffusion", "vqbet")
 SECTION = "clothflat"
@@ -29,10 +29,7 @@ def _preset(flags: dict[str, str]) -> dict:
     path = flags.get("config_path")
     if not path:
         return {}
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"--config_path={path}: {err}") from None
+    data = load_config_file(path)
     if not isinstance(data, dict):
         raise ValueError(f"--config_path={path}: expected a JSON object")
     return data

@@ -51,9 +51,13 @@ def make_policy(config, device: str):
     return get_policy_class(config.type)(config).to(device)
 
 
+def _update_key(seed: int, step: int, rank: int = 0, world: int = 1) -> list[int]:
+    """What seeds update `step`'s batch and augmentation: (seed, step), and the rank when there are several."""
+    return [seed, step] if world == 1 else [seed, step, rank]
+
+
 def _step_seed(seed: int, step: int, rank: int = 0, world: int = 1) -> int:
-    key = [seed, step] if world == 1 else [seed, step, rank]
-    return int(np.random.SeedSequence(key).generate_state(1)[0])
+    return int(np.random.SeedSequence(_update_key(seed, step, rank, world)).generate_state(1)[0])
 
 
 def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
@@ -149,7 +153,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             log.write(json.dumps({"step": start, "round": 0, **first_round}) + "\n")
 
     def load(step: int):
-        rng = np.random.default_rng([cfg.seed, step] if world == 1 else [cfg.seed, step, rank])
+        rng = np.random.default_rng(_update_key(cfg.seed, step, rank, world))
         online = collected.cache if collected is not None else None
         share = round(cfg.batch_size * cfg.collect_share) if online is not None else 0
         batch = cache_batch(cache, cfg.batch_size - share, c.sequence_length, rng, keys, episodes)
@@ -203,7 +207,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                                                  round_index, keys)
                 collected.add(records)
                 log.write(json.dumps({"step": done, "round": round_index, **summary}) + "\n")
-                if pending is not None:  # the next batch was drawn before this round: draw it again with it
+                if done < cfg.steps:  # the next batch was drawn before this round: draw it again with it
                     pending.result()
                     pending = pool.submit(load, done)
             out_of_time = cfg.time_budget_s > 0 and time.perf_counter() - began > cfg.time_budget_s
