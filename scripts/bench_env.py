@@ -1,8 +1,9 @@
-"""Benchmark the environment on one core: seconds per pick-and-place and per 20-step episode, physics
-steps per second and render milliseconds, at several cloth resolutions, against a baseline in the same
-run (the same primitive with a fixed settle time: no early exit once the cloth is still).
+"""Benchmark the environment on one core: seconds per pick-and-place of the oracle's grasping actions
+(from eval states of every tier) and of random on-cloth drags, per 20-step episode, physics steps per
+second and render milliseconds, at several cloth resolutions: the default (fast) physics against the safe
+settings it falls back to (the defaults before 2026-12-15) in the same run.
 
-    python scripts/bench_env.py [--actions 20] [--episodes 2] [--resolutions 16 25 32]
+    python scripts/bench_env.py [--actions 20] [--episodes 2] [--oracle-states 2] [--resolutions 16 25 32]
 """
 
 from __future__ import annotations
@@ -10,13 +11,15 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from table import print_table
 
-from clothflat.env import ClothConfig, ClothFlattenEnv
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.camera import world_to_pixel
+from clothflat.experts import make_policy
 
 
 def on_cloth_action(env: ClothFlattenEnv, rng: np.random.Generator) -> np.ndarray:
@@ -26,10 +29,29 @@ def on_cloth_action(env: ClothFlattenEnv, rng: np.random.Generator) -> np.ndarra
     return np.clip(np.r_[pick, pick + rng.normal(0, 0.25, 2)], -1, 1)
 
 
-def measure(config: ClothConfig, actions: int, episodes: int) -> dict:
+def oracle_seconds_per_pick_place(env: ClothFlattenEnv, per_tier: int) -> float:
+    """Mean seconds of the oracle's real pick-and-places (mis-picks and stops excluded), 20-step episodes
+    from the first `per_tier` eval states of each tier."""
+    bank = load_states("eval")
+    total, count = 0.0, 0
+    for tier in np.unique(bank.tier):
+        for i in np.flatnonzero(bank.tier == tier)[:per_tier]:
+            oracle = make_policy("oracle", seed=int(i))
+            obs, info = env.reset(options={"state": bank[int(i)]})
+            for _ in range(env.config.max_steps):
+                a = oracle(obs, info)
+                t0 = time.perf_counter()
+                obs, _, _, _, info = env.step(a)
+                if not info["mispick"]:
+                    total, count = total + time.perf_counter() - t0, count + 1
+    return total / max(count, 1)
+
+
+def measure(config: ClothConfig, actions: int, episodes: int, oracle_states: int) -> dict:
     env = ClothFlattenEnv(config)
     rng = np.random.default_rng(0)
     try:
+        oracle = oracle_seconds_per_pick_place(env, oracle_states) if config.resolution == 16 else float("nan")
         env.reset(seed=0)
         steps, t_step, t_render, moves = 0, 0.0, 0.0, 0
         for _ in range(actions):
@@ -50,11 +72,13 @@ def measure(config: ClothConfig, actions: int, episodes: int) -> dict:
         t_episode = (time.perf_counter() - t0) / episodes
         sim_time = t_step - t_render  # each step renders one observation
         return {
-            "s/action": t_step / actions,
+            "s/oracle pick-place": oracle,
+            "s/random drag": t_step / actions,
             "s/episode": t_episode,
             "steps/s": steps / max(sim_time, 1e-9),
             "render ms": 1000 * t_render / actions,
             "steps/action": steps / max(moves, 1),
+            "safe re-runs": env.sim.safe_reruns,
             "unstable": env.unstable_count,
         }
     finally:
@@ -65,6 +89,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--actions", type=int, default=20)
     parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--oracle-states", type=int, default=2, help="eval states per tier (16x16 only)")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[16, 25, 32])
     parser.add_argument("--no-self-collision-row", action="store_true")
     args = parser.parse_args()
@@ -72,13 +97,16 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     rows = []
     for res in args.resolutions:
-        for label, early in (("ours (early settle exit)", True), ("baseline (fixed settle)", False)):
-            rows.append((res, label, measure(ClothConfig(resolution=res, early_settle_exit=early),
-                                             args.actions, args.episodes)))
+        for label, cfg in (("ours (fast, default)", ClothConfig(resolution=res)),
+                           ("baseline (safe settings)", ClothConfig(resolution=res).safe())):
+            rows.append((res, label, measure(cfg, args.actions, args.episodes, args.oracle_states)))
     if not args.no_self_collision_row:
-        cfg = ClothConfig(self_collision=True, solver_iterations=150)
-        rows.append((16, "self-collision, 150 solver iterations", measure(cfg, args.actions, args.episodes)))
-    keys = ["s/action", "s/episode", "steps/s", "render ms", "steps/action", "unstable"]
+        cfg = ClothConfig(self_collision=True).safe()
+        cfg = replace(cfg, solver_iterations=150, safe_solver_iterations=150)
+        rows.append((16, "self-collision, safe, 150 solver iterations",
+                     measure(cfg, args.actions, args.episodes, args.oracle_states)))
+    keys = ["s/oracle pick-place", "s/random drag", "s/episode", "steps/s", "render ms", "steps/action",
+            "safe re-runs", "unstable"]
     table = []
     for res, label, r in rows:
         cells = [f"{r[k]:.3f}" if isinstance(r[k], float) else r[k] for k in keys]

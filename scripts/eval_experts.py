@@ -1,6 +1,7 @@
 """Mean NC per tier at steps 5, 10 and 20 for scripted experts on the eval bank (a markdown table).
 
     python scripts/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
+    python scripts/eval_experts.py --physics safe     # the same at the safe physics settings (fidelity check)
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
@@ -31,10 +32,11 @@ def run_episode(env: ClothFlattenEnv, policy, state: dict, steps: int) -> np.nda
     return np.array(nc)
 
 
-def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed: int) -> dict:
+def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed: int,
+             config: ClothConfig | None = None) -> dict:
     """{policy: {tier: (episodes, steps + 1) NC}} on the first `per_tier` eval states of each tier."""
     bank = load_states("eval")
-    env = ClothFlattenEnv()
+    env = ClothFlattenEnv(config)
     results = {}
     try:
         for name in names:
@@ -44,7 +46,8 @@ def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed
                 idx = np.flatnonzero(bank.tier == tier)[:per_tier]
                 results[name][tier] = np.stack(
                     [run_episode(env, make_policy(name, seed=seed + int(i)), bank[int(i)], steps) for i in idx])
-            print(f"# {name}: {time.perf_counter() - start:.0f} s", flush=True)
+            print(f"# {name}: {time.perf_counter() - start:.0f} s, {env.sim.safe_reruns} safe re-runs, "
+                  f"{env.unstable_count} unstable steps", flush=True)
     finally:
         env.close()
     return results
@@ -72,11 +75,15 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--tiers", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--seed", type=int, default=0, help="policy seed = seed + state index")
+    parser.add_argument("--physics", choices=["fast", "safe"], default="fast",
+                        help="the default (fast) physics settings or the safe ones they fall back to")
     args = parser.parse_args()
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         parser.error(f"unknown policies {unknown}; choose from {sorted(POLICIES)}")
-    print_table(*rows(evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed), args.steps))
+    config = ClothConfig().safe() if args.physics == "safe" else ClothConfig()
+    results = evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed, config)
+    print_table(*rows(results, args.steps))
 
 
 if __name__ == "__main__":

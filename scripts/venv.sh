@@ -21,6 +21,8 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so'; then
   (apt-get update -qq && apt-get install -y -qq libegl1 libgl1-mesa-dri) >&2 || echo "could not install libEGL" >&2
 fi
 
+# No pip cache: torch's CUDA build is GBs, and a cached copy beside the installed one has filled a CI disk.
+export PIP_NO_CACHE_DIR=1
 venv="$root/.venv"
 if [ ! -x "$venv/bin/python" ]; then
   "$(find_python)" -m venv "$venv"

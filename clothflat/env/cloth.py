@@ -31,6 +31,7 @@ class PickPlaceResult:
     mispick: bool
     vertex: int  # grasped vertex id, -1 on a mis-pick
     sim_steps: int
+    safe_rerun: bool = False  # the action diverged at the fast settings and was re-run at the safe ones
 
 
 def build_xml(config: ClothConfig) -> str:
@@ -102,6 +103,7 @@ class ClothSim:
         n = self.config.resolution
         self.corner_ids = np.array([0, n - 1, n * (n - 1), n * n - 1])
         self.divergences = 0
+        self.safe_reruns = 0
         self.settle(self.config.settle_time)
         self.canonicalise()
         self.flat_state = self.get_state()
@@ -188,7 +190,7 @@ class ClothSim:
         """Move the picker in a straight line to `target` (3,) at `speed`; returns physics steps."""
         start = self.data.mocap_pos[self._mocap].copy()
         target = np.asarray(target, dtype=np.float64)
-        steps = max(1, int(np.ceil(np.linalg.norm(target - start) / (speed * self.config.timestep))))
+        steps = max(1, int(np.ceil(np.linalg.norm(target - start) / (speed * self.model.opt.timestep))))
         for k in range(1, steps + 1):
             self.data.mocap_pos[self._mocap] = start + (target - start) * (k / steps)
             mujoco.mj_step(self.model, self.data)
@@ -199,7 +201,7 @@ class ClothSim:
         """Step until the cloth is still (max |qvel| below the threshold for a few steps) or `max_time`."""
         c = self.config
         still = 0
-        steps = int(round(max_time / c.timestep))
+        steps = int(round(max_time / self.model.opt.timestep))
         for k in range(1, steps + 1):
             mujoco.mj_step(self.model, self.data)
             if not c.early_settle_exit:
@@ -214,30 +216,52 @@ class ClothSim:
     def pick_and_place(self, pick_xy: np.ndarray, place_xy: np.ndarray) -> PickPlaceResult:
         """Grasp at `pick_xy`, lift, carry to `place_xy`, lower, release, settle (world metres).
 
-        Raises SimulationDiverged after restoring the state from before the action.
+        An action that diverges is re-run once from the state before it at the safe physics settings;
+        if that diverges too, the state is restored and SimulationDiverged raised.
         """
         vertex = self.find_grasp_vertex(pick_xy)
         if vertex is None:
             return PickPlaceResult(mispick=True, vertex=-1, sim_steps=0)
-        c = self.config
         before = self.get_state()
-        warnings = self._warning_count()
         try:
-            self.grasp(vertex)
-            start = self.vertices()[vertex]
-            lift = max(c.lift_height, start[2] + 0.01)
-            steps = self.move_to([start[0], start[1], lift], c.move_speed)
-            steps += self.move_to([place_xy[0], place_xy[1], lift], c.move_speed)
-            steps += self.move_to([place_xy[0], place_xy[1], c.release_height], c.move_speed)
-            self.release()
-            steps += self.settle(c.settle_time)
-            if self._warning_count() != warnings:
-                raise SimulationDiverged("MuJoCo reported a bad acceleration, position or velocity")
+            return PickPlaceResult(False, vertex, self._carry(vertex, place_xy))
+        except SimulationDiverged:
+            self.set_state(before)
+        if self.config.safe() == self.config:
+            self.divergences += 1
+            raise SimulationDiverged("MuJoCo diverged at the safe settings")
+        self.safe_reruns += 1
+        self._use_physics(self.config.safe())
+        try:
+            return PickPlaceResult(False, vertex, self._carry(vertex, place_xy), safe_rerun=True)
         except SimulationDiverged:
             self.divergences += 1
             self.set_state(before)
             raise
-        return PickPlaceResult(mispick=False, vertex=vertex, sim_steps=steps)
+        finally:
+            self._use_physics(self.config)
+
+    def _carry(self, vertex: int, place_xy: np.ndarray) -> int:
+        """The motion of one pick-and-place from the grasp to the settled release; returns physics steps."""
+        c = self.config
+        warnings = self._warning_count()
+        self.grasp(vertex)
+        start = self.vertices()[vertex]
+        lift = max(c.lift_height, start[2] + 0.01)
+        steps = self.move_to([start[0], start[1], lift], c.move_speed)
+        steps += self.move_to([place_xy[0], place_xy[1], lift], c.move_speed)
+        steps += self.move_to([place_xy[0], place_xy[1], c.release_height], c.move_speed)
+        self.release()
+        steps += self.settle(c.settle_time)
+        if self._warning_count() != warnings:
+            raise SimulationDiverged("MuJoCo reported a bad acceleration, position or velocity")
+        return steps
+
+    def _use_physics(self, config: ClothConfig) -> None:
+        """Switch the step size and solver iterations of the compiled model."""
+        opt = self.model.opt
+        opt.timestep, opt.iterations, opt.noslip_iterations = (
+            config.timestep, config.solver_iterations, config.noslip_iterations)
 
     def _warning_count(self) -> int:
         return int(sum(self.data.warning[w].number for w in _DIVERGENCE_WARNINGS))

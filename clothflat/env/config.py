@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
@@ -27,11 +27,15 @@ class ClothConfig:
     edge_solref: tuple[float, float] = (0.004, 1.0)  # stiffness of the edge equality
     self_collision: bool = False  # cloth-cloth contacts (needs a longer solver; off by default)
 
-    # Physics
-    timestep: float = 0.005
-    solver_iterations: int = 30
+    # Physics. The fast defaults (scripts/bench_env.py, README "Simulation speed") run an action at about
+    # 2.9x the speed of the safe settings; an action that diverges under them is re-run once at the safe ones.
+    timestep: float = 0.01
+    solver_iterations: int = 10
     solver_tolerance: float = 1e-4
-    noslip_iterations: int = 2
+    noslip_iterations: int = 0
+    safe_timestep: float = 0.005
+    safe_solver_iterations: int = 30
+    safe_noslip_iterations: int = 2
 
     # Pick-and-place primitive
     picker_radius: float = 0.015  # a vertex within max(radius, grid spacing) of the pick point can be grasped
@@ -57,6 +61,11 @@ class ClothConfig:
             "resolution": self.resolution >= 3,
             "mass": self.mass > 0,
             "timestep": self.timestep > 0,
+            "safe_timestep": self.safe_timestep > 0,
+            "solver_iterations": self.solver_iterations >= 1,
+            "safe_solver_iterations": self.safe_solver_iterations >= 1,
+            "noslip_iterations": self.noslip_iterations >= 0,
+            "safe_noslip_iterations": self.safe_noslip_iterations >= 0,
             "image_size": self.image_size >= 8,
             "view_half_extent": self.view_half_extent > 0,
             "max_steps": self.max_steps >= 1,
@@ -83,6 +92,11 @@ class ClothConfig:
         axis = (np.arange(self.resolution) - (self.resolution - 1) / 2) * self.spacing
         ix, iy = np.meshgrid(axis, axis, indexing="ij")
         return np.stack([ix.ravel(), iy.ravel()], axis=1)
+
+    def safe(self) -> "ClothConfig":
+        """The same scene with the safe physics settings as its main ones (the pre-2026-12 defaults)."""
+        return replace(self, timestep=self.safe_timestep, solver_iterations=self.safe_solver_iterations,
+                       noslip_iterations=self.safe_noslip_iterations)
 
     def to_dict(self) -> dict:
         """Plain-data form, for metadata files."""

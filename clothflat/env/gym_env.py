@@ -91,7 +91,7 @@ class ClothFlattenEnv(gym.Env):
             self._initial_nc = nc
         self._nc = nc
         self._obs = self._observe()
-        return self._obs, self._info(mispick=False, vertex=-1, sim_steps=0, unstable=False)
+        return self._obs, self._info(mispick=False, vertex=-1, sim_steps=0, unstable=False, safe_rerun=False)
 
     def step(self, action):
         if self._obs is None:
@@ -99,10 +99,10 @@ class ClothFlattenEnv(gym.Env):
         a = validate_action(action)
         pick = pixel_to_world(a[:2], self.config.view_half_extent)
         place = pixel_to_world(a[2:], self.config.view_half_extent)
-        unstable = False
+        unstable = safe_rerun = False
         try:
             result = self.sim.pick_and_place(pick, place)
-            mispick, vertex, sim_steps = result.mispick, result.vertex, result.sim_steps
+            mispick, vertex, sim_steps, safe_rerun = result.mispick, result.vertex, result.sim_steps, result.safe_rerun
         except SimulationDiverged:
             self.unstable_count += 1
             unstable, mispick, vertex, sim_steps = True, False, -1, 0
@@ -112,7 +112,7 @@ class ClothFlattenEnv(gym.Env):
         self._step += 1
         self._obs = self._observe()
         truncated = self._step >= self.config.max_steps
-        return self._obs, reward, False, truncated, self._info(mispick, vertex, sim_steps, unstable)
+        return self._obs, reward, False, truncated, self._info(mispick, vertex, sim_steps, unstable, safe_rerun)
 
     def render(self):
         """The current RGB observation (render_mode 'rgb_array')."""
@@ -154,7 +154,7 @@ class ClothFlattenEnv(gym.Env):
                                  c.image_size)
         return obs
 
-    def _info(self, mispick: bool, vertex: int, sim_steps: int, unstable: bool) -> dict:
+    def _info(self, mispick: bool, vertex: int, sim_steps: int, unstable: bool, safe_rerun: bool) -> dict:
         verts = self.sim.vertices()
         corners = verts[self.sim.corner_ids]
         visible = corners_visible(verts, self.sim.triangles, self.sim.corner_ids, self.config.view_half_extent)
@@ -169,6 +169,7 @@ class ClothFlattenEnv(gym.Env):
             "picked_vertex": int(vertex),
             "sim_steps": int(sim_steps),
             "sim_unstable": bool(unstable),
+            "sim_safe_rerun": bool(safe_rerun),  # diverged at the fast physics settings, re-run at the safe ones
             "unstable_count": self.unstable_count,
             "step": self._step,
             "corners_world": corners.copy(),

@@ -155,6 +155,45 @@ def test_divergence_restores_the_pre_action_state(env, monkeypatch):
         env.sim.pick_and_place(np.zeros(2), np.ones(2) * 0.1)
 
 
+def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(env, monkeypatch):
+    env.reset(seed=6)
+    start = env.get_state()
+    action = np.array([0.0, 0.0, 0.3, 0.2])
+    real_settle = env.sim.settle
+
+    def explode_when_fast(max_time):
+        if env.sim.model.opt.timestep == env.config.timestep:
+            env.sim.data.qpos[0] = np.nan
+        return real_settle(max_time)
+
+    monkeypatch.setattr(env.sim, "settle", explode_when_fast)
+    reruns = env.sim.safe_reruns
+    obs, _, _, _, info = env.step(action)
+    assert info["sim_safe_rerun"] and not info["sim_unstable"] and env.sim.safe_reruns == reruns + 1
+    opt = env.sim.model.opt
+    assert (opt.timestep, opt.iterations, opt.noslip_iterations) == (
+        env.config.timestep, env.config.solver_iterations, env.config.noslip_iterations)
+    # the re-run is exactly the action simulated at the safe settings from the same state
+    safe = ClothFlattenEnv(env.config.safe())
+    try:
+        safe.reset(options={"state": start})
+        obs_safe, _, _, _, info_safe = safe.step(action)
+        assert not info_safe["sim_safe_rerun"] and info_safe["sim_steps"] == info["sim_steps"]
+        assert np.array_equal(safe.sim.vertices(), env.sim.vertices())
+        assert obs_safe["rgb"].tobytes() == obs["rgb"].tobytes()
+    finally:
+        safe.close()
+
+
+def test_safe_settings_default_to_the_previous_physics():
+    safe = ClothConfig().safe()
+    assert (safe.timestep, safe.solver_iterations, safe.noslip_iterations) == (0.005, 30, 2)
+    assert safe.safe() == safe
+    for field in ("safe_timestep", "solver_iterations", "safe_noslip_iterations"):
+        with pytest.raises(ValueError, match=field):
+            ClothConfig(**{field: -1})
+
+
 def test_episode_truncates_after_max_steps():
     env = ClothFlattenEnv(max_steps=2)
     try:

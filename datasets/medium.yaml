@@ -1,0 +1,27 @@
+# medium: about 4,000 episodes with the paper's proportions (under an hour on 2 cores at the fast physics).
+name: medium
+version: 1.0.0
+description: The paper's data mixture at 4,000 episodes of 20 steps.
+seed: 0
+steps: 20
+storage: image
+image_keys: [rgb, depth, mask]
+shard_episodes: 25
+states: dev
+test_episodes: 40
+groups:
+  - episodes: 3572
+    start: crumpled
+    policies:
+      - {policy: random, fraction: 0.1}
+      - {policy: corner, fraction: 0.1}
+      - {policy: [oracle, "fold-*"], fraction: 0.4}
+      - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
+      - {policy: mix, fraction: 0.1}
+  - episodes: 428
+    start: flattened
+    min_nc: 0.85
+    policies:
+      - {policy: oracle, fraction: 0.2}
+      - {policy: noisy-oracle, fraction: 0.2}
+      - {policy: small-drag, fraction: 0.6}
