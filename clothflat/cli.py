@@ -15,6 +15,7 @@ import clothflat
 
 
 def _states_build(args: argparse.Namespace) -> None:
+    from clothflat.env import ClothConfig
     from clothflat.env.states import DEFAULT_TIER_BINS, build_bank
 
     bins = DEFAULT_TIER_BINS
@@ -22,7 +23,9 @@ def _states_build(args: argparse.Namespace) -> None:
         bins = tuple(tuple(float(x) for x in b.split(":")) for b in args.bins.split(","))
         if any(len(b) != 2 or b[0] > b[1] for b in bins):
             raise SystemExit(f"--bins {args.bins!r}: expected lo:hi pairs separated by commas, lo <= hi")
-    bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, workers=args.workers)
+    cloth = ClothConfig().safe() if args.physics == "safe" else ClothConfig()
+    bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, cloth=cloth,
+                      workers=args.workers)
     out = bank.save(args.out)
     counts = bank.tier_counts()
     eval_counts = bank.split("eval").tier_counts()
@@ -192,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
     build.add_argument("--workers", type=int, default=1)
+    build.add_argument("--physics", choices=["fast", "safe"], default="fast",
+                       help="crumple at the default (fast) physics or the safe settings (banks before clothflat 0.2)")
     build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")

@@ -4,15 +4,16 @@
 # its 50-minute budget on one core), two at a time, one core each; then ClothMaskPick-MPC with the shipped
 # acting settings on the first STATES eval-bank states, a table and a plot (learning_curve.{md,png}).
 #   scripts/learning_curve.sh [SIZES="500 1000"] [UPDATES=6335] [STATES=50] [DATA=datasets/generated/small]
-#     [OUT=outputs/curve] [FULL=outputs/levers/cpu-small-local/checkpoints/last: the all-episodes point]
+#     [OUT=outputs/curve] [FULL=outputs/levers/cpu-small-local/checkpoints/last: the all-episodes point, or none]
+#     [RECIPE=small: what DATA is generated from when it is missing]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
 set -euo pipefail
 sizes="${1:-500 1000}"; updates="${2:-6335}"; states="${3:-50}"; data="${4:-datasets/generated/small}"
-out="${5:-outputs/curve}"; full="${6:-outputs/levers/cpu-small-local/checkpoints/last}"
+out="${5:-outputs/curve}"; full="${6:-outputs/levers/cpu-small-local/checkpoints/last}"; recipe="${7:-small}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 acting="stop_gain=0.005 stop_nc=0.9"  # the shipped model's acting settings
-[ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
+[ -f "$data/meta/clothflat.json" ] || clothflat generate "$recipe" --out "$data" --workers 2 --resume
 python -c "from clothflat.data.cache import build_cache; build_cache('$data')"
 mkdir -p "$out/results"
 for n in $sizes; do
@@ -22,9 +23,13 @@ for n in $sizes; do
     --max_episodes="$n" --steps="$updates" > "$out/episodes-$n.train.log" 2>&1 &
 done
 wait
-total=$(python -c "import json; print(json.load(open('$data/meta/info.json'))['total_episodes'])")
+points="$sizes"; counts="$sizes"
+if [ "$full" != none ]; then
+  points="$sizes all"
+  counts="$sizes $(python -c "import json; print(json.load(open('$data/meta/info.json'))['total_episodes'])")"
+fi
 runs=()
-for n in $sizes all; do
+for n in $points; do
   policy="$out/episodes-$n/checkpoints/last"; [ "$n" = all ] && policy="$full"
   runs+=("$out/results/episodes-$n/result.json")
   [ -f "$out/results/episodes-$n/result.json" ] && continue
@@ -33,4 +38,4 @@ for n in $sizes all; do
     --out "$out/results/episodes-$n" --planner $acting > "$out/results/episodes-$n.log" 2>&1 &
 done
 wait
-python scripts/plot_learning_curve.py "${runs[@]}" --episodes $sizes "$total" --out "$out/learning_curve"
+python scripts/plot_learning_curve.py "${runs[@]}" --episodes $counts --out "$out/learning_curve"

@@ -28,9 +28,13 @@ MAX_BYTES = 25 * 2**20
 def dataset_rows(folder: Path) -> str:
     """The card's rows for one training dataset: recipe, version, hashes."""
     meta = json.loads((folder / CLOTHFLAT_META).read_text())
+    cloth = meta["cloth_config"]
     return "\n".join([
         f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
-        f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` remakes it byte for byte |",
+        f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` at clothflat "
+        f"{meta['clothflat_version']} remakes it byte for byte |",
+        f"| physics of the data | timestep {cloth['timestep']} s, {cloth['solver_iterations']} solver iterations, "
+        f"noslip {cloth['noslip_iterations']} (`cloth_config` in `meta/clothflat.json`) |",
         f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
 
 
