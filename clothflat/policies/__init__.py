@@ -1,5 +1,6 @@
 """LeRobot policies of clothflat (import registers them with LeRobot's config registry)."""
 
+from clothflat.policies.dreamer import DreamerConfig, DreamerPolicy
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 
-__all__ = ["PlaNetClothPickConfig", "PlaNetClothPickPolicy"]
+__all__ = ["DreamerConfig", "DreamerPolicy", "PlaNetClothPickConfig", "PlaNetClothPickPolicy"]

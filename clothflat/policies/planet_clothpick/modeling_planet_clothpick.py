@@ -128,6 +128,14 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Loss on windows of frames: images, `action`, `next.reward`, `observation.nc`, `*_is_pad`."""
+        terms, _, _ = self.world_model_terms(batch)
+        if self.training:
+            self.updates += 1
+        return terms["loss"], {k: float(v.detach()) for k, v in terms.items() if k != "loss"}
+
+    def world_model_terms(self, batch: dict[str, Tensor]) -> tuple[dict[str, Tensor], RSSMState, Tensor]:
+        """The world model's loss terms on a training batch, its posterior states (B, T, ...) and the
+        valid (unpadded) frames (B, T)."""
         c = self.config
         keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
         images = batch_images(batch, keys)
@@ -146,15 +154,13 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         warm = min(1.0, float(self.updates) / max(c.overshooting_warmup, 1))
         weights = LossWeights(c.observation_scale, c.reward_scale, c.kl_scale, c.kl_balance, c.free_nats,
                               c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale)
-        terms = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
+        terms, post = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
         if SIBLINGS + "action" in batch:
             sibling = self._sibling_terms({k[len(SIBLINGS):]: v for k, v in batch.items() if k.startswith(SIBLINGS)})
             terms.update(sibling)
             terms["loss"] = terms["loss"] + c.prior_reward_scale * sibling["sibling_nc"] \
                 + c.ranking_scale * sibling["ranking"]
-        if self.training:
-            self.updates += 1
-        return terms["loss"], {k: float(v.detach()) for k, v in terms.items() if k != "loss"}
+        return terms, post, valid
 
     def _augmented(self, images: dict[str, Tensor], action: Tensor) -> tuple[dict[str, Tensor], Tensor]:
         """Training augmentation (a random symmetry per sample, RGB quantisation, observation noise) and

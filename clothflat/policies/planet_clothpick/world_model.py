@@ -135,8 +135,9 @@ class WorldModel(nn.Module):
         return self.head(state.features())
 
     def loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, rewards: torch.Tensor,
-             nc: torch.Tensor, mispick: torch.Tensor, valid: torch.Tensor, w: LossWeights) -> dict[str, torch.Tensor]:
-        """All loss terms for a batch of windows.
+             nc: torch.Tensor, mispick: torch.Tensor, valid: torch.Tensor, w: LossWeights
+             ) -> tuple[dict[str, torch.Tensor], RSSMState]:
+        """All loss terms for a batch of windows, and the posterior states (B, T, ...) they were computed on.
 
         images: model-scale (B, T, C, H, W) per key; actions (B, T, 4); rewards, nc, mispick (B, T);
         valid (B, T) bool, False on padding. Reward r_t and mis-pick m_t belong to the transition t -> t+1.
@@ -164,7 +165,7 @@ class WorldModel(nn.Module):
         terms["loss"] = (w.observation * terms.get("observation", zero) + w.reward * terms["reward"]
                          + w.kl * terms["kl"] + w.prior_reward * terms["prior_reward"]
                          + w.overshooting_kl * terms["overshooting"])
-        return terms
+        return terms, post
 
     def sibling_loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, next_nc: torch.Tensor,
                      mispick: torch.Tensor) -> dict[str, torch.Tensor]:
