@@ -15,20 +15,20 @@ from clothflat.data.view import STATE as VIEW_STATE
 from clothflat.data.view import view_state
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
-from clothflat.policies import DreamerPolicy, PlaNetClothPickPolicy
+from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy
 from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
 from clothflat.threads import share_cores
 
 NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
-WORLD_MODELS = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy)}  # clothflat's own policy types
+OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, PixelSACPolicy)}
 
 
 class CheckpointActor:
-    """A trained planet_clothpick or dreamer checkpoint acting through `select_action`, with planner
-    (config field) overrides."""
+    """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac)
+    acting through `select_action`, with planner (config field) overrides."""
 
     def __init__(self, path: str | Path, device: str = "cpu", **overrides):
-        self.policy = WORLD_MODELS[checkpoint_type(path)].from_pretrained(Path(path))
+        self.policy = OWN_POLICIES[checkpoint_type(path)].from_pretrained(Path(path))
         for key, value in overrides.items():
             if not hasattr(self.policy.config, key):
                 raise ValueError(f"unknown planner option {key!r}")
@@ -36,7 +36,9 @@ class CheckpointActor:
         self.policy.config.check()
         self.policy.config.device = device
         self.policy = self.policy.to(device).eval()
-        self.parameters = sum(p.numel() for p in self.policy.model.transition.parameters())
+        # a world model counts its dynamics (what planning runs), a model-free policy all of itself
+        acting = self.policy.model.transition if hasattr(self.policy, "model") else self.policy
+        self.parameters = sum(p.numel() for p in acting.parameters())
 
     def reset(self) -> None:
         self.policy.reset()
@@ -140,10 +142,10 @@ def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
     """A scripted policy by name, `no-op`, a checkpoint folder (pretrained_model or its parent) or a
     shipped model (`pretrained:NAME`). Planner overrides apply to checkpoints only."""
     model_dir = checkpoint_dir(spec)
-    if model_dir is not None and checkpoint_type(model_dir) not in WORLD_MODELS:
+    if model_dir is not None and checkpoint_type(model_dir) not in OWN_POLICIES:
         unknown = sorted(set(overrides) - set(StockActor.OPTIONS))
         if unknown:
-            raise ValueError(f"planner options {unknown} apply to planet_clothpick and dreamer checkpoints only "
+            raise ValueError(f"planner options {unknown} apply to clothflat's own checkpoints only "
                              f"(a stock checkpoint takes {', '.join(StockActor.OPTIONS)})")
         return StockActor(model_dir, device, seed, **overrides)
     if model_dir is not None:

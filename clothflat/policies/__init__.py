@@ -1,6 +1,8 @@
 """LeRobot policies of clothflat (import registers them with LeRobot's config registry)."""
 
 from clothflat.policies.dreamer import DreamerConfig, DreamerPolicy
+from clothflat.policies.pixel_sac import PixelSACConfig, PixelSACPolicy
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 
-__all__ = ["DreamerConfig", "DreamerPolicy", "PlaNetClothPickConfig", "PlaNetClothPickPolicy"]
+__all__ = ["DreamerConfig", "DreamerPolicy", "PixelSACConfig", "PixelSACPolicy", "PlaNetClothPickConfig",
+           "PlaNetClothPickPolicy"]

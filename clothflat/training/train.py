@@ -198,7 +198,8 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
                 if main:
                     log.write(json.dumps(record) + "\n")
                     log.flush()
-                bar.set_postfix(loss=f"{float(loss.detach()):.1f}", reward=f"{terms['reward']:.4f}",
+                shown = {k: f"{terms[k]:.4f}" for k in ("reward", "critic") if k in terms}  # the head's or the critic's
+                bar.set_postfix(loss=f"{float(loss.detach()):.1f}", **shown,
                                 wait=f"{data_s / max(data_s + model_s, 1e-9):.0%}")
                 data_s = model_s = 0.0
             if collected is not None and done >= cfg.collect_start and (done - cfg.collect_start) % cfg.collect_every == 0:

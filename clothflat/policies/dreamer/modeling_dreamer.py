@@ -3,14 +3,13 @@ with the actor or, with `controller="cem"`, plans with ClothMaskPick-MPC on the 
 
 from __future__ import annotations
 
-import contextlib
-
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from clothflat.env.rewards import PENALTY, paper_reward
 from clothflat.policies.dreamer.configuration_dreamer import DreamerConfig
+from clothflat.policies.gradients import frozen
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.rssm import RSSMState, mlp_head
 
@@ -46,19 +45,6 @@ def lambda_returns(rewards: Tensor, values: Tensor, discount: float, lam: float)
         last = rewards[:, t] + discount * ((1 - lam) * values[:, t + 1] + lam * last)
         out.append(last)
     return torch.stack(out[::-1], dim=1)
-
-
-@contextlib.contextmanager
-def frozen(*modules: nn.Module):
-    """Parameters of `modules` take no gradient inside the block (activations still carry it through them)."""
-    params = [p for m in modules for p in m.parameters() if p.requires_grad]
-    for p in params:
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p in params:
-            p.requires_grad_(True)
 
 
 class DreamerPolicy(PlaNetClothPickPolicy):

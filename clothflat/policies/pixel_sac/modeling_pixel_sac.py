@@ -1,0 +1,185 @@
+"""PixelSACPolicy: soft actor-critic from 64x64 RGB (DrQ-SAC and CURL-SAC), trained offline by clothflat's
+loop from one-step windows; `forward` returns the critic, actor, temperature (and contrastive) losses summed,
+each reaching only its own parameters."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.rl.buffer import random_shift
+from torch import Tensor, nn
+
+from clothflat.policies.gradients import frozen
+from clothflat.policies.pixel_sac.configuration_pixel_sac import PixelSACConfig
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
+from clothflat.policies.planet_clothpick.rssm import mlp_head
+from clothflat.policies.planet_clothpick.world_model import to_model_images
+
+ACTION_DIM = 4
+LOG_STD_RANGE = (-10.0, 2.0)
+
+
+class PixelEncoder(nn.Module):
+    """SAC-AE's pixel encoder: 4 conv layers of 3x3 (the first at stride 2), a linear layer, LayerNorm, tanh."""
+
+    def __init__(self, filters: int, feature_dim: int, size: int = 64):
+        super().__init__()
+        layers: list[nn.Module] = [nn.Conv2d(3, filters, 3, stride=2), nn.ReLU()]
+        for _ in range(3):
+            layers += [nn.Conv2d(filters, filters, 3), nn.ReLU()]
+        self.convs = nn.Sequential(*layers)
+        side = (size - 3) // 2 + 1 - 6
+        self.fc = nn.Linear(filters * side * side, feature_dim)
+        self.norm = nn.LayerNorm(feature_dim)
+
+    def forward(self, images: Tensor) -> Tensor:
+        return torch.tanh(self.norm(self.fc(self.convs(images).flatten(1))))
+
+
+class TanhGaussianActor(nn.Module):
+    """Actions in [-1, 1]^4 from features: a Gaussian squashed by tanh, with its log-density."""
+
+    def __init__(self, features: int, hidden: int):
+        super().__init__()
+        self.net = mlp_head(features, hidden, 2 * ACTION_DIM)
+
+    def forward(self, features: Tensor, sample: bool = True) -> tuple[Tensor, Tensor]:
+        """(action, log-probability) with a reparameterised sample; without `sample` the mode and zeros."""
+        mean, log_std = self.net(features).chunk(2, dim=-1)
+        if not sample:
+            return torch.tanh(mean), mean.new_zeros(mean.shape[0])
+        low, high = LOG_STD_RANGE
+        log_std = low + 0.5 * (high - low) * (torch.tanh(log_std) + 1)
+        noise = torch.randn_like(mean)
+        u = mean + log_std.exp() * noise
+        action = torch.tanh(u)
+        log_prob = (-0.5 * noise ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        log_prob = log_prob - torch.log(1 - action ** 2 + 1e-6).sum(-1)
+        return action, log_prob
+
+
+class Critic(nn.Module):
+    """The pixel encoder and twin Q networks."""
+
+    def __init__(self, c: PixelSACConfig):
+        super().__init__()
+        self.encoder = PixelEncoder(c.filters, c.feature_dim)
+        self.q1 = mlp_head(c.feature_dim + ACTION_DIM, c.hidden)
+        self.q2 = mlp_head(c.feature_dim + ACTION_DIM, c.hidden)
+
+    def q(self, features: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([features, action], dim=-1)
+        return self.q1(x)[:, 0], self.q2(x)[:, 0]
+
+
+class PixelSACPolicy(PreTrainedPolicy):
+    """SAC from pixels with DrQ's augmented targets or CURL's contrastive encoder loss."""
+
+    config_class = PixelSACConfig
+    name = "pixel_sac"
+
+    def __init__(self, config: PixelSACConfig, dataset_stats=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = c = config
+        self.critic = Critic(c)
+        self.target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor = TanhGaussianActor(c.feature_dim, c.hidden)
+        self.log_temperature = nn.Parameter(torch.tensor(math.log(c.init_temperature)))
+        self.curl_w = nn.Parameter(0.01 * torch.rand(c.feature_dim, c.feature_dim)) if c.variant == "curl" else None
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+        self.reset()
+
+    def get_optim_params(self):
+        learned = [*self.critic.parameters(), *self.actor.parameters()]
+        if self.curl_w is not None:
+            learned.append(self.curl_w)
+        return [{"params": learned}, {"params": [self.log_temperature], "lr": self.config.temperature_lr}]
+
+    def reset(self):
+        self.stopped = False  # SAC never stops early
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Losses on one-step windows (B, 2): images, `action`, `next.reward`, `action_is_pad`."""
+        c = self.config
+        if self.training:
+            self._follow_targets()
+        images = to_model_images(batch_images(batch, ("rgb",)))["rgb"]  # (B, 2, 3, H, W)
+        obs, nxt = images[:, 0], images[:, 1]
+        action = batch["action"][:, 0].float()
+        reward = batch["next.reward"].reshape(action.shape[0], -1)[:, 0].float()
+        pad = batch["action_is_pad"].bool()
+        valid = ~(pad[:, 0] | pad[:, 1])
+        temperature = self.log_temperature.exp()
+        views = [self._shift(obs) for _ in range(c.augmentations)]
+        with torch.no_grad():
+            targets = []
+            for view in (self._shift(nxt) for _ in range(c.augmentations)):
+                next_action, next_log_prob = self.actor(self.critic.encoder(view))
+                q1, q2 = self.target.q(self.target.encoder(view), next_action)
+                targets.append(reward + c.discount * (torch.min(q1, q2) - temperature * next_log_prob))
+            target = torch.stack(targets).mean(0)
+        critic_loss = 0.0
+        for view in views:
+            q1, q2 = self.critic.q(self.critic.encoder(view), action)
+            critic_loss = critic_loss + (((q1 - target) ** 2 + (q2 - target) ** 2)[valid]).mean() / len(views)
+        features = self.critic.encoder(views[0]).detach()
+        policy_action, log_prob = self.actor(features)
+        with frozen(self.critic):
+            q_pi = torch.min(*self.critic.q(features, policy_action))
+        actor_loss = (temperature.detach() * log_prob - q_pi)[valid].mean()
+        target_entropy = -float(ACTION_DIM)
+        temperature_loss = (temperature * (-log_prob.detach() - target_entropy))[valid].mean()
+        terms = {"critic": critic_loss, "actor": actor_loss, "temperature_loss": temperature_loss}
+        loss = critic_loss + actor_loss + temperature_loss
+        if self.curl_w is not None:
+            terms["curl"] = self._contrastive(views[0], self._shift(obs))
+            loss = loss + c.curl_scale * terms["curl"]
+        if self.training:
+            self.updates += 1
+        info = {k: float(v.detach()) for k, v in terms.items()}
+        info.update(temperature=float(temperature.detach()), q=float(q1.detach().mean()))
+        return loss, info
+
+    def _shift(self, images: Tensor) -> Tensor:
+        """A random shift of up to `shift_pad` pixels per image (DrQ's augmentation) in training."""
+        if not self.training or self.config.shift_pad == 0:
+            return images
+        return random_shift(images, self.config.shift_pad)
+
+    def _contrastive(self, query_view: Tensor, key_view: Tensor) -> Tensor:
+        """CURL's InfoNCE: each query's positive is the moving-average encoder's key of the same observation."""
+        query = self.critic.encoder(query_view)
+        with torch.no_grad():
+            key = self.target.encoder(key_view)
+        logits = query @ self.curl_w @ key.T
+        logits = logits - logits.max(dim=1, keepdim=True).values
+        return F.cross_entropy(logits, torch.arange(len(logits), device=logits.device))
+
+    @torch.no_grad()
+    def _follow_targets(self) -> None:
+        """Move the target networks towards the online ones (encoder by `encoder_tau`, Q by `critic_tau`)."""
+        c = self.config
+        for name, (online, target) in {"encoder": (self.critic.encoder, self.target.encoder),
+                                       "q1": (self.critic.q1, self.target.q1),
+                                       "q2": (self.critic.q2, self.target.q2)}.items():
+            tau = c.encoder_tau if name == "encoder" else c.critic_tau
+            for p, tp in zip(online.parameters(), target.parameters()):
+                tp.lerp_(p, tau)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The actor's mode (1, 4) for the current observation."""
+        device = next(self.parameters()).device
+        batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
+        images = to_model_images(batch_images(batch, ("rgb",)))["rgb"][:, 0]
+        action, _ = self.actor(self.critic.encoder(images), sample=False)
+        return action
