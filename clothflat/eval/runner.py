@@ -15,17 +15,17 @@ from clothflat.data.view import STATE as VIEW_STATE
 from clothflat.data.view import view_state
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
-from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy
+from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy, SLACPolicy
 from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
 from clothflat.threads import share_cores
 
 NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
-OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, PixelSACPolicy)}
+OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, PixelSACPolicy, SLACPolicy)}
 
 
 class CheckpointActor:
-    """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac)
-    acting through `select_action`, with planner (config field) overrides."""
+    """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac,
+    slac) acting through `select_action`, with planner (config field) overrides."""
 
     def __init__(self, path: str | Path, device: str = "cpu", **overrides):
         self.policy = OWN_POLICIES[checkpoint_type(path)].from_pretrained(Path(path))
@@ -36,8 +36,9 @@ class CheckpointActor:
         self.policy.config.check()
         self.policy.config.device = device
         self.policy = self.policy.to(device).eval()
-        # a world model counts its dynamics (what planning runs), a model-free policy all of itself
-        acting = self.policy.model.transition if hasattr(self.policy, "model") else self.policy
+        # an RSSM counts its dynamics (what planning runs), SLAC its latent model, a model-free policy itself
+        model = getattr(self.policy, "model", self.policy)
+        acting = getattr(model, "transition", model)
         self.parameters = sum(p.numel() for p in acting.parameters())
 
     def reset(self) -> None:

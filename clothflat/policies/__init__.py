@@ -3,6 +3,7 @@
 from clothflat.policies.dreamer import DreamerConfig, DreamerPolicy
 from clothflat.policies.pixel_sac import PixelSACConfig, PixelSACPolicy
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.policies.slac import SLACConfig, SLACPolicy
 
 __all__ = ["DreamerConfig", "DreamerPolicy", "PixelSACConfig", "PixelSACPolicy", "PlaNetClothPickConfig",
-           "PlaNetClothPickPolicy"]
+           "PlaNetClothPickPolicy", "SLACConfig", "SLACPolicy"]

@@ -62,18 +62,36 @@ class TanhGaussianActor(nn.Module):
         return action, log_prob
 
 
+class TwinQ(nn.Module):
+    """Two Q networks on (features, action); SAC uses their minimum."""
+
+    def __init__(self, features: int, hidden: int):
+        super().__init__()
+        self.q1 = mlp_head(features + ACTION_DIM, hidden)
+        self.q2 = mlp_head(features + ACTION_DIM, hidden)
+
+    def forward(self, features: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([features, action], dim=-1)
+        return self.q1(x)[:, 0], self.q2(x)[:, 0]
+
+
 class Critic(nn.Module):
     """The pixel encoder and twin Q networks."""
 
     def __init__(self, c: PixelSACConfig):
         super().__init__()
         self.encoder = PixelEncoder(c.filters, c.feature_dim)
-        self.q1 = mlp_head(c.feature_dim + ACTION_DIM, c.hidden)
-        self.q2 = mlp_head(c.feature_dim + ACTION_DIM, c.hidden)
+        self.twin = TwinQ(c.feature_dim, c.hidden)
 
     def q(self, features: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
-        x = torch.cat([features, action], dim=-1)
-        return self.q1(x)[:, 0], self.q2(x)[:, 0]
+        return self.twin(features, action)
+
+
+def follow(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """Move `target`'s parameters a fraction `tau` of the way towards `online`'s (a moving average)."""
+    with torch.no_grad():
+        for p, tp in zip(online.parameters(), target.parameters()):
+            tp.lerp_(p, tau)
 
 
 class PixelSACPolicy(PreTrainedPolicy):
@@ -160,16 +178,10 @@ class PixelSACPolicy(PreTrainedPolicy):
         logits = logits - logits.max(dim=1, keepdim=True).values
         return F.cross_entropy(logits, torch.arange(len(logits), device=logits.device))
 
-    @torch.no_grad()
     def _follow_targets(self) -> None:
         """Move the target networks towards the online ones (encoder by `encoder_tau`, Q by `critic_tau`)."""
-        c = self.config
-        for name, (online, target) in {"encoder": (self.critic.encoder, self.target.encoder),
-                                       "q1": (self.critic.q1, self.target.q1),
-                                       "q2": (self.critic.q2, self.target.q2)}.items():
-            tau = c.encoder_tau if name == "encoder" else c.critic_tau
-            for p, tp in zip(online.parameters(), target.parameters()):
-                tp.lerp_(p, tau)
+        follow(self.target.encoder, self.critic.encoder, self.config.encoder_tau)
+        follow(self.target.twin, self.critic.twin, self.config.critic_tau)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
