@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from lerobot.configs import PreTrainedConfig
@@ -43,15 +42,6 @@ class DreamerConfig(PlaNetClothPickConfig):
             raise ValueError(f"dreamer controller={self.controller!r}; choose one of ('actor', 'cem')")
         if self.action_local:
             raise ValueError("dreamer action_local=True: imagined steps have no observation to sample features from")
-        for name in ("imagination_horizon", "actor_hidden", "actor_layers", "value_hidden", "value_layers"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"dreamer {name}={value!r} must be an integer >= 1")
-        for name in ("discount", "return_lambda"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"dreamer {name}={value!r} must be in [0, 1]")
-        for name in ("actor_lr", "value_lr"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"dreamer {name}={value!r} must be a finite number > 0")
+        self.check_fields(integers={name: 1 for name in ("imagination_horizon", "actor_hidden", "actor_layers",
+                                                          "value_hidden", "value_layers")},
+                          fractions=("discount", "return_lambda"), positive=("actor_lr", "value_lr"))

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY
+from clothflat.policies.config_base import WindowPolicyConfig
 
 
 @PreTrainedConfig.register_subclass("pixel_sac")
 @dataclass
-class PixelSACConfig(PreTrainedConfig):
+class PixelSACConfig(WindowPolicyConfig):
     """Soft actor-critic on 64x64 RGB, trained offline on one-step transitions of the dataset.
 
     `variant` "drq" (Kostrikov et al.: random-shift augmentation of both observations, the target averaged
@@ -27,11 +26,6 @@ class PixelSACConfig(PreTrainedConfig):
     terminated, so every target bootstraps with `discount`.
     """
 
-    n_obs_steps: int = 1
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.IDENTITY,
-                                 "ENV": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
-    )
     variant: str = "drq"
     filters: int = 32
     feature_dim: int = 50
@@ -56,20 +50,9 @@ class PixelSACConfig(PreTrainedConfig):
         """Refuse bad field values, naming the field and the value."""
         if self.variant not in ("drq", "curl"):
             raise ValueError(f"pixel_sac variant={self.variant!r}; choose one of ('drq', 'curl')")
-        for name in ("filters", "feature_dim", "hidden", "augmentations"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"pixel_sac {name}={value!r} must be an integer >= 1")
-        if not isinstance(self.shift_pad, int) or self.shift_pad < 0:
-            raise ValueError(f"pixel_sac shift_pad={self.shift_pad!r} must be an integer >= 0")
-        for name in ("discount", "critic_tau", "encoder_tau"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"pixel_sac {name}={value!r} must be in [0, 1]")
-        for name in ("init_temperature", "optimizer_lr", "temperature_lr"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"pixel_sac {name}={value!r} must be a finite number > 0")
+        self.check_fields(integers={"filters": 1, "feature_dim": 1, "hidden": 1, "augmentations": 1, "shift_pad": 0},
+                          fractions=("discount", "critic_tau", "encoder_tau"),
+                          positive=("init_temperature", "optimizer_lr", "temperature_lr"))
 
     # what clothflat's training loop reads
     @property
@@ -86,22 +69,3 @@ class PixelSACConfig(PreTrainedConfig):
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.grad_clip_norm)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        if self.input_features and IMAGE_KEY.format("rgb") not in self.input_features:
-            raise ValueError(f"pixel_sac needs the dataset feature {IMAGE_KEY.format('rgb')}")
-
-    @property
-    def observation_delta_indices(self) -> list:
-        return [0, 1]
-
-    @property
-    def action_delta_indices(self) -> list:
-        return [0, 1]
-
-    @property
-    def reward_delta_indices(self) -> list:
-        return [0, 1]

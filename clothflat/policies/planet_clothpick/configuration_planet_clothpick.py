@@ -3,19 +3,20 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
+from clothflat.policies.config_base import IMAGE_KEY, WindowPolicyConfig
 from clothflat.policies.planet_clothpick.world_model import expand_keys
 
-IMAGE_KEY = "observation.images.{}"
+__all__ = ["IMAGE_KEY", "PlaNetClothPickConfig"]
 
 
 @PreTrainedConfig.register_subclass("planet_clothpick")
 @dataclass
-class PlaNetClothPickConfig(PreTrainedConfig):
+class PlaNetClothPickConfig(WindowPolicyConfig):
     """PlaNet-ClothPick (Kadi & Terzić): an RSSM trained offline on pick-and-place episodes, acting with
     ClothMaskPick-MPC. Defaults are the authors' configuration (reference sections 3 and 4).
 
@@ -50,11 +51,6 @@ class PlaNetClothPickConfig(PreTrainedConfig):
     nothing; `policy.stopped` says so).
     """
 
-    n_obs_steps: int = 1
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.IDENTITY,
-                                 "ENV": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
-    )
     # I/O variant
     inputs: str = "rgb"
     outputs: str = "rgb"
@@ -163,26 +159,3 @@ class PlaNetClothPickConfig(PreTrainedConfig):
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, eps=self.optimizer_eps, grad_clip_norm=self.grad_clip_norm)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        if not self.input_features:
-            return
-        missing = [IMAGE_KEY.format(k) for k in self.input_keys + self.output_keys
-                   if IMAGE_KEY.format(k) not in self.input_features]
-        if missing:
-            raise ValueError(f"planet_clothpick needs dataset features {missing}")
-
-    @property
-    def observation_delta_indices(self) -> list:
-        return list(range(self.sequence_length))
-
-    @property
-    def action_delta_indices(self) -> list:
-        return list(range(self.sequence_length))
-
-    @property
-    def reward_delta_indices(self) -> list:
-        return list(range(self.sequence_length))

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY
+from clothflat.policies.config_base import WindowPolicyConfig
 
 
 @PreTrainedConfig.register_subclass("slac")
 @dataclass
-class SLACConfig(PreTrainedConfig):
+class SLACConfig(WindowPolicyConfig):
     """SLAC (Lee et al., 2020) on 64x64 RGB: latents z1 (`z1` Gaussians) and z2 (`z2` Gaussians), with
     p(z1' | z2, a), p(z2' | z1', z2, a) (shared by the posterior), q(z1' | x', z2, a), an image decoder
     and a reward model r(z, a, z'), trained by the ELBO on windows of `sequence_length` frames; SAC
@@ -24,11 +23,6 @@ class SLACConfig(PreTrainedConfig):
     model of the prior's next latent.
     """
 
-    n_obs_steps: int = 1
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.IDENTITY,
-                                 "ENV": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}
-    )
     z1: int = 32
     z2: int = 256
     hidden: int = 256
@@ -59,22 +53,11 @@ class SLACConfig(PreTrainedConfig):
         """Refuse bad field values, naming the field and the value."""
         if self.controller not in ("actor", "cem"):
             raise ValueError(f"slac controller={self.controller!r}; choose one of ('actor', 'cem')")
-        minimum = {"z1": 1, "z2": 1, "hidden": 1, "cnn_depth": 1, "embedding": 1, "sac_hidden": 1,
-                   "sequence_length": 2, "population": 2, "iterations": 1}
-        for name, low in minimum.items():
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
-                raise ValueError(f"slac {name}={value!r} must be an integer >= {low}")
-        for name in ("discount", "critic_tau"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"slac {name}={value!r} must be in [0, 1]")
-        for name in ("init_temperature", "optimizer_lr", "sac_lr", "temperature_lr", "kl_scale", "reward_scale"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"slac {name}={value!r} must be a finite number > 0")
-        if not 0 < self.elite_fraction <= 1:
-            raise ValueError(f"slac elite_fraction={self.elite_fraction!r} must be in (0, 1]")
+        self.check_fields(integers={"z1": 1, "z2": 1, "hidden": 1, "cnn_depth": 1, "embedding": 1, "sac_hidden": 1,
+                                    "sequence_length": 2, "population": 2, "iterations": 1},
+                          fractions=("discount", "critic_tau", "elite_fraction"),
+                          positive=("init_temperature", "optimizer_lr", "sac_lr", "temperature_lr", "kl_scale",
+                                    "reward_scale"))
 
     # what clothflat's training loop reads
     @property
@@ -87,22 +70,3 @@ class SLACConfig(PreTrainedConfig):
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.grad_clip_norm)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        if self.input_features and IMAGE_KEY.format("rgb") not in self.input_features:
-            raise ValueError(f"slac needs the dataset feature {IMAGE_KEY.format('rgb')}")
-
-    @property
-    def observation_delta_indices(self) -> list:
-        return list(range(self.sequence_length))
-
-    @property
-    def action_delta_indices(self) -> list:
-        return list(range(self.sequence_length))
-
-    @property
-    def reward_delta_indices(self) -> list:
-        return list(range(self.sequence_length))
