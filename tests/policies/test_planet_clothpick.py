@@ -174,6 +174,14 @@ def test_bad_flags_and_configs_name_the_value():
         PlaNetClothPickConfig(device="cpu", mask_source="sky")
     with pytest.raises(ValueError, match="ir"):
         PlaNetClothPickConfig(device="cpu", outputs="ir")
+    with pytest.raises(ValueError, match="head_layers=0"):
+        PlaNetClothPickConfig(device="cpu", head_layers=0)
+
+
+def test_head_layers_set_the_depth_of_the_head():
+    deep = _policy(head="nc", head_layers=5).model.head
+    assert sum(isinstance(m, torch.nn.Linear) for m in deep) == 5 and deep[-1].out_features == 2
+    assert sum(isinstance(m, torch.nn.Linear) for m in _policy().model.head) == 3
 
 
 def test_stock_lerobot_train_trains_the_plugin(dataset, tmp_path):

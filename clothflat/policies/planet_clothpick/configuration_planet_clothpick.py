@@ -25,7 +25,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     Model: `deter`, `stoch`, `hidden`, `embedding` sizes, `cnn_depth` (channels of the first conv),
     `min_std` of the Gaussians; `latent` "gaussian" (PlaNet) or "categorical" (DreamerV2: `stoch` one-hot
     variables of `classes` classes with straight-through gradients); `head` "reward" learns the reward (the paper), "nc" predicts the next NC
-    and a mis-pick logit and computes the paper's reward from them with the known rule.
+    and a mis-pick logit and computes the paper's reward from them with the known rule; `head_layers`
+    linear layers of `hidden` units make the head (LaGarNet's deeper head: more than 3).
     Action conditioning: the transition sees the raw 4-vector, plus `action_fourier` frequencies of sin/cos
     features of it (0: none), plus with `action_local` the encoder's first two feature maps sampled at
     the pick and the place pixel (the effect of a pick is local; horizon 1 only).
@@ -64,6 +65,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     latent: str = "gaussian"
     classes: int = 32
     head: str = "reward"
+    head_layers: int = 3
     action_local: bool = False
     action_fourier: int = 0
     # Loss
@@ -138,10 +140,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,
-                    "classes": 2}
-        for name, low in positive.items():
-            if getattr(self, name) < low:
-                raise ValueError(f"planet_clothpick {name}={getattr(self, name)} must be >= {low}")
+                    "classes": 2, "head_layers": 1}
+        self.check_fields(integers=positive)
 
     @property
     def input_keys(self) -> tuple[str, ...]:

@@ -110,7 +110,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = config
         self.model = WorldModel(c.input_keys, c.output_keys, c.deter, c.stoch, c.hidden, c.embedding, c.cnn_depth,
                                 c.min_std, head=c.head, action_local=c.action_local, action_fourier=c.action_fourier,
-                                latent=c.latent, classes=c.classes)
+                                latent=c.latent, classes=c.classes, head_layers=c.head_layers)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.reset()
 

@@ -77,7 +77,7 @@ class WorldModel(nn.Module):
     def __init__(self, inputs: tuple[str, ...], outputs: tuple[str, ...], deter: int = 200, stoch: int = 30,
                  hidden: int = 200, embedding: int = 1024, cnn_depth: int = 32, min_std: float = 0.1,
                  head: str = "reward", action_local: bool = False, action_fourier: int = 0,
-                 latent: str = "gaussian", classes: int = 32):
+                 latent: str = "gaussian", classes: int = 32, head_layers: int = 3):
         super().__init__()
         if head not in ("reward", "nc"):
             raise ValueError(f"head must be 'reward' or 'nc', got {head!r}")
@@ -90,7 +90,7 @@ class WorldModel(nn.Module):
         feats = deter + self.transition.z_dim
         self.decoders = nn.ModuleDict({k: ConvDecoder(feats, CHANNELS[k], cnn_depth, embedding) for k in outputs})
         # reward head: the reward of the transition into this state; nc head: NC and mis-pick logit
-        self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2)
+        self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2, head_layers)
 
     def encode(self, images: dict[str, torch.Tensor]) -> Encoded:
         """Model-scale images (B, T, C, H, W) of the input keys -> embeddings (B, T, E) (and feature maps)."""
