@@ -54,15 +54,19 @@ def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,
              generator: torch.Generator | None = None, device: torch.device | str = "cpu",
              trace: list | None = None,
-             later_masks: Callable[[torch.Tensor], list[torch.Tensor]] | None = None) -> torch.Tensor:
+             later_masks: Callable[[torch.Tensor], list[torch.Tensor]] | None = None,
+             start: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """Optimise an action sequence (H, 4); `trace`, if given, receives (samples, elite indices) per iteration.
 
     With horizon > 1, `later_masks(mean_plan)` may give the masks of steps 2..H (e.g. decoded by a
     model along the current mean plan, once per iteration); samples whose later picks leave them are
-    dropped like first picks off `mask`."""
+    dropped like first picks off `mask`. `start` (mean, std), each (H, 4), replaces the initial sampling
+    distribution (zero mean, `init_std`), e.g. to seed the pick from a dense pick-gain map."""
     c = config
     mean = torch.zeros(c.horizon, 4, device=device)
     std = torch.full((c.horizon, 4), c.init_std, device=device)
+    if start is not None:
+        mean, std = (x.to(device=device, dtype=torch.float32).reshape(c.horizon, 4).clone() for x in start)
     restrict = c.mask_pick and mask is not None and bool(mask.any())
     best_score, best, last_best = -float("inf"), mean.clone(), None
     for _ in range(c.iterations):

@@ -81,6 +81,53 @@ def test_action_local_trains_the_encoder_through_the_transition(dataset):
     assert float(policy.model.encoder.convs[0].weight.grad.abs().sum()) > 0
 
 
+def test_pick_map_learns_the_nc_change_at_the_pick_pixel(dataset):
+    from clothflat.data.cache import build_cache, cache_batch
+
+    policy = _policy(head="nc", pick_map_scale=1.0, observation_scale=0.0, kl_scale=0.0,
+                     overshooting_kl_scale=0.0, reward_scale=0.0, prior_reward_scale=0.0).train()
+    batch = cache_batch(build_cache(dataset, progress=False), 4, 4, np.random.default_rng(0), ("rgb",))
+    loss, terms = policy(batch)
+    loss.backward()
+    # the pick-map loss alone trains the map's conv and, through the feature map, the encoder
+    assert terms["pick_map"] > 0 and float(loss.detach()) == pytest.approx(terms["pick_map"], rel=1e-5)
+    assert float(policy.model.pick_head.weight.grad.abs().sum()) > 0
+    assert float(policy.model.encoder.convs[0].weight.grad.abs().sum()) > 0
+    assert policy.model.transition.prior_out.weight.grad is None or \
+        float(policy.model.transition.prior_out.weight.grad.abs().sum()) == 0
+
+
+def test_pick_map_cells_are_the_map_read_at_their_centres(env):
+    policy = _policy(pick_map_scale=1.0).eval()
+    obs, _ = env.reset(seed=3)
+    encoded = policy.encode_observation(observation_to_lerobot(obs))
+    cells, gains = policy.model.pick_gain_cells(encoded)
+    assert cells.shape == (14 * 14, 2) and gains.shape == (14 * 14,)
+    read = policy.model.pick_gain(encoded, cells[None, None])  # bilinear reads at the centres: the cells' values
+    assert read.shape == (1, 1, 14 * 14) and torch.allclose(read[0, 0], gains, atol=1e-5)
+
+
+def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
+    from clothflat.planning import on_mask
+
+    policy = _policy(pick_map_scale=1.0, pick_seed_std=0.05, iterations=1).eval()
+    obs, _ = env.reset(seed=3)
+    batch = observation_to_lerobot(obs)
+    mask = torch.from_numpy(obs["mask"])
+    cells, gains = policy.model.pick_gain_cells(policy.encode_observation(batch))
+    on = on_mask(cells, mask)
+    best = cells[torch.argmax(torch.where(on, gains, torch.full_like(gains, -float("inf"))))]
+    policy.reset()
+    policy.select_action(batch)
+    samples, _ = policy.last_plan_trace[0]
+    picks = samples[:, 0, :2]
+    # the first iteration samples around the seed (its mean shifted where the mask cuts the Gaussian off),
+    # not over the whole view
+    assert on_mask(best[None], mask)[0] and float((picks - best).abs().max()) < 5 * 0.05
+    assert float(picks.std(0).max()) < 0.07
+    assert float(samples[:, 0, 2:].std(0).min()) > 0.3  # the place is sampled as before
+
+
 @pytest.mark.parametrize("bad, match", [
     ({"action_fourier": -1}, "action_fourier=-1"),
     ({"action_local": True, "horizon": 2}, "horizon=2"),
@@ -93,6 +140,8 @@ def test_action_local_trains_the_encoder_through_the_transition(dataset):
     ({"ranking_scale": 1.0}, "head='reward'"),
     ({"head": "nc", "planner_objective": "coverage"}, "planner_objective='coverage'"),
     ({"planner_objective": "gain"}, "head='reward'"),
+    ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
+    ({"pick_map_scale": 1.0, "pick_seed_std": 0.0}, "pick_seed_std=0.0"),
 ])
 def test_bad_lever_values_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):

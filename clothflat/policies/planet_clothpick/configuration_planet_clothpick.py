@@ -47,6 +47,10 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
     with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
     penalty that forbids moves the oracle makes).
+    Dense pick map (`pick_map_scale` > 0, the loss weight; 0 is off): a 1x1 conv on the encoder's second
+    feature map predicts, per cell, the NC change that a pick there led to in the data (trained at each
+    transition's pick pixel); when acting, CEM's first iteration samples picks around the best cell on the
+    mask with std `pick_seed_std` instead of from the whole view.
     Stop rule (`head` nc; off while `stop_gain` is None): when the planned action's predicted NC gain is
     below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
     nothing; `policy.stopped` says so).
@@ -79,6 +83,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     overshooting_warmup: int = 1000
     prior_reward_scale: float = 0.1
     ranking_scale: float = 0.0
+    pick_map_scale: float = 0.0
     # Training
     sequence_length: int = 50
     augment: bool = True
@@ -100,6 +105,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     planner_objective: str = "paper"
     stop_gain: float | None = None
     stop_nc: float = 0.9
+    pick_seed_std: float = 0.2
     seed: int = 0
 
     def __post_init__(self):
@@ -137,6 +143,10 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if self.ranking_scale > 0 and self.head != "nc":
             raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale} ranks predicted NC: it needs "
                              f"head='nc', got head={self.head!r}")
+        if not (isinstance(self.pick_map_scale, (int, float)) and math.isfinite(self.pick_map_scale)
+                and self.pick_map_scale >= 0):
+            raise ValueError(f"planet_clothpick pick_map_scale={self.pick_map_scale!r} must be a finite number >= 0")
+        self.check_fields(positive=("pick_seed_std",))
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,

@@ -12,7 +12,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 
 from clothflat.data.augment import add_noise, quantise, random_symmetry_batch
 from clothflat.env.rewards import PENALTY, paper_reward
-from clothflat.planning import CEMConfig, cem_plan
+from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
 from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights, WorldModel, to_model_images
@@ -110,7 +110,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = config
         self.model = WorldModel(c.input_keys, c.output_keys, c.deter, c.stoch, c.hidden, c.embedding, c.cnn_depth,
                                 c.min_std, head=c.head, action_local=c.action_local, action_fourier=c.action_fourier,
-                                latent=c.latent, classes=c.classes, head_layers=c.head_layers)
+                                latent=c.latent, classes=c.classes, head_layers=c.head_layers,
+                                pick_map=c.pick_map_scale > 0)
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.reset()
 
@@ -153,7 +154,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         mispick[:, :-1] = nc[:, 1:] == nc[:, :-1]  # a mis-pick moves nothing: NC is bit-identical
         warm = min(1.0, float(self.updates) / max(c.overshooting_warmup, 1))
         weights = LossWeights(c.observation_scale, c.reward_scale, c.kl_scale, c.kl_balance, c.free_nats,
-                              c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale)
+                              c.overshooting_distance, c.overshooting_kl_scale * warm, c.prior_reward_scale,
+                              c.pick_map_scale)
         terms, post = self.model.loss(model_images, action, reward, nc, mispick, valid, weights)
         if SIBLINGS + "action" in batch:
             sibling = self._sibling_terms({k[len(SIBLINGS):]: v for k, v in batch.items() if k.startswith(SIBLINGS)})
@@ -210,7 +212,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             else None
         with autocast:
             plan = cem_plan(self.scorer(state, encoded), cem, mask, self._planner_rng, device, self.last_plan_trace,
-                            later)
+                            later, self.seeded_start(encoded, mask))
         action = plan[:1].float()
         self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action)
         if self.stopped:
@@ -220,6 +222,22 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         return action
 
     # --- planning helpers -----------------------------------------------------------------------
+    def seeded_start(self, encoded: Encoded, mask: Tensor | None) -> tuple[Tensor, Tensor] | None:
+        """CEM's initial (mean, std) from the dense pick map: the pick at the best cell on the mask (any
+        cell without one) with std `pick_seed_std`, the rest as usual; None without a pick map."""
+        if self.model.pick_head is None:
+            return None
+        c = self.config
+        cells, gains = self.model.pick_gain_cells(encoded)
+        if mask is not None:
+            on = on_mask(cells, mask.to(cells.device))
+            gains = torch.where(on, gains, torch.full_like(gains, -float("inf"))) if bool(on.any()) else gains
+        mean = torch.zeros(c.horizon, 4, device=cells.device)
+        std = torch.full((c.horizon, 4), CEMConfig.init_std, device=cells.device)
+        mean[0, :2] = cells[int(torch.argmax(gains))]
+        std[0, :2] = c.pick_seed_std
+        return mean, std
+
     def encode_observation(self, batch: dict[str, Tensor]) -> Encoded:
         """The model's encoding (B = T = 1) of one observation batch."""
         return self.model.encode(to_model_images(batch_images(batch, self.config.input_keys)))

@@ -9,7 +9,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from clothflat.policies.planet_clothpick.rssm import (
-    ConvDecoder, ConvEncoder, RSSMState, Transition, balanced_kl, fourier_features, mlp_head, sample_points,
+    ConvDecoder, ConvEncoder, RSSMState, Transition, balanced_kl, conv_grid, fourier_features, mlp_head,
+    sample_points,
 )
 
 CHANNELS = {"rgb": 3, "depth": 1, "mask": 1}
@@ -56,12 +57,13 @@ class LossWeights:
     overshooting_distance: int = 2
     overshooting_kl: float = 0.1
     prior_reward: float = 0.1
+    pick_map: float = 0.0
 
 
 @dataclass
 class Encoded:
-    """Embeddings (B, T, E) of observations and, with action-local conditioning, the encoder's first two
-    feature maps (B, T, C_l, S_l, S_l) from which the actions taken there are read."""
+    """Embeddings (B, T, E) of observations and, with action-local conditioning or the pick map, the
+    encoder's first two feature maps (B, T, C_l, S_l, S_l) from which the actions taken there are read."""
 
     embed: torch.Tensor
     maps: list[torch.Tensor]
@@ -77,7 +79,7 @@ class WorldModel(nn.Module):
     def __init__(self, inputs: tuple[str, ...], outputs: tuple[str, ...], deter: int = 200, stoch: int = 30,
                  hidden: int = 200, embedding: int = 1024, cnn_depth: int = 32, min_std: float = 0.1,
                  head: str = "reward", action_local: bool = False, action_fourier: int = 0,
-                 latent: str = "gaussian", classes: int = 32, head_layers: int = 3):
+                 latent: str = "gaussian", classes: int = 32, head_layers: int = 3, pick_map: bool = False):
         super().__init__()
         if head not in ("reward", "nc"):
             raise ValueError(f"head must be 'reward' or 'nc', got {head!r}")
@@ -91,12 +93,14 @@ class WorldModel(nn.Module):
         self.decoders = nn.ModuleDict({k: ConvDecoder(feats, CHANNELS[k], cnn_depth, embedding) for k in outputs})
         # reward head: the reward of the transition into this state; nc head: NC and mis-pick logit
         self.head = mlp_head(feats, hidden, 1 if head == "reward" else 2, head_layers)
+        # the dense pick map: the NC change a pick at each cell of the second conv layer's map leads to
+        self.pick_head = nn.Conv2d(2 * cnn_depth, 1, 1) if pick_map else None
 
     def encode(self, images: dict[str, torch.Tensor]) -> Encoded:
         """Model-scale images (B, T, C, H, W) of the input keys -> embeddings (B, T, E) (and feature maps)."""
         x = torch.cat([images[k] for k in self.inputs], dim=-3)
         batch, steps = x.shape[:2]
-        if not self.action_local:
+        if not (self.action_local or self.pick_head is not None):
             return Encoded(self.encoder(x.flatten(0, 1)).view(batch, steps, -1), [])
         embed, maps = self.encoder.feature_maps(x.flatten(0, 1))
         return Encoded(embed.view(batch, steps, -1), [m.view(batch, steps, *m.shape[1:]) for m in maps])
@@ -116,6 +120,24 @@ class WorldModel(nn.Module):
             local = sample_points(maps, points)  # (M, P, C)
             parts.append(local.reshape(*actions.shape[:-1], -1))
         return torch.cat(parts, dim=-1)
+
+    def pick_gain(self, encoded: Encoded, picks: torch.Tensor) -> torch.Tensor:
+        """The pick map's predicted NC change of picking at pixel-space points (B, T, [P,] 2) of the
+        observations `encoded` (B, T) -> (B, T[, P])."""
+        fmap = encoded.maps[1].flatten(0, 1)  # (M, 2 depth, 14, 14)
+        gains = self.pick_head(fmap)  # (M, 1, 14, 14)
+        grid = conv_grid(picks.reshape(len(gains), -1, 1, 2), 2, gains.shape[-1]).to(gains.dtype)
+        sampled = F.grid_sample(gains, grid, mode="bilinear", padding_mode="border", align_corners=True)
+        return sampled.reshape(picks.shape[:-1])
+
+    def pick_gain_cells(self, encoded: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
+        """For one observation (B = T = 1): the pick map's cell centres in pixel space (S * S, 2) and their
+        predicted NC changes (S * S,)."""
+        gains = self.pick_head(encoded.maps[1][0])[0, 0]  # (S, S): rows are y, columns x
+        size = gains.shape[-1]
+        centre = (4 * torch.arange(size, device=gains.device, dtype=torch.float32) + 5) / 32 - 1  # conv_grid's inverse
+        y, x = torch.meshgrid(centre, centre, indexing="ij")
+        return torch.stack([x.flatten(), y.flatten()], dim=1), gains.flatten().float()
 
     def observe(self, encoded: Encoded, actions: torch.Tensor, sample: bool = True) -> tuple[RSSMState, RSSMState]:
         """Posterior and prior states (B, T, ...) of encoded observations under the actions (B, T, 4)."""
@@ -162,9 +184,13 @@ class WorldModel(nn.Module):
         kl_loss, kl_value = balanced_kl(post_next, prior_next, w.kl_balance, w.free_nats, step)
         terms["kl"], terms["kl_value"] = kl_loss, kl_value
         terms["overshooting"] = self._overshooting(post, action_inputs, valid, w) if w.overshooting_kl else zero
+        if w.pick_map:
+            before = Encoded(encoded.embed[:, :-1], [m[:, :-1] for m in encoded.maps])  # where each pick was made
+            gain = self.pick_gain(before, actions[:, :-1, :2])
+            terms["pick_map"] = ((gain - (nc[:, 1:] - nc[:, :-1])) ** 2)[step].mean()
         terms["loss"] = (w.observation * terms.get("observation", zero) + w.reward * terms["reward"]
                          + w.kl * terms["kl"] + w.prior_reward * terms["prior_reward"]
-                         + w.overshooting_kl * terms["overshooting"])
+                         + w.overshooting_kl * terms["overshooting"] + w.pick_map * terms.get("pick_map", zero))
         return terms, post
 
     def sibling_loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, next_nc: torch.Tensor,
