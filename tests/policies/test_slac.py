@@ -71,8 +71,10 @@ def test_slac_trains_saves_and_acts_with_both_controllers(dataset, env, tmp_path
             assert on_mask(torch.from_numpy(first[0][None, :2]), torch.from_numpy(obs["mask"]))[0]
     policy = SLACPolicy.from_pretrained(folder).eval()
     batch = observation_to_lerobot(obs)
-    a1, a2 = policy.select_action(batch), policy.select_action(batch)  # the second filters from the first
-    assert a1.shape == (1, 4) and policy._belief is not None and not torch.equal(a1, torch.full_like(a1, 2.0))
+    a1 = policy.select_action(batch)
+    first = torch.cat(policy._belief, -1)
+    policy.select_action(batch)  # the second step filters from the first belief and action
+    assert a1.shape == (1, 4) and not torch.equal(torch.cat(policy._belief, -1), first)
     policy.reset()
     assert torch.equal(policy.select_action(batch), a1)
 
