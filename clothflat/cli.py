@@ -23,7 +23,7 @@ def _states_build(args: argparse.Namespace) -> None:
         bins = tuple(tuple(float(x) for x in b.split(":")) for b in args.bins.split(","))
         if any(len(b) != 2 or b[0] > b[1] for b in bins):
             raise SystemExit(f"--bins {args.bins!r}: expected lo:hi pairs separated by commas, lo <= hi")
-    cloth = ClothConfig().safe() if args.physics == "safe" else ClothConfig()
+    cloth = ClothConfig.for_physics(args.physics)
     bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, cloth=cloth,
                       workers=args.workers)
     out = bank.save(args.out)
@@ -136,7 +136,7 @@ def _eval(args: argparse.Namespace) -> None:
     from clothflat.eval.report import markdown_table
 
     result = evaluate(args.policy, args.states, args.episodes, args.steps, args.seed, args.workers, args.backend,
-                      args.ray_address, args.device, args.label, _planner_overrides(args.planner))
+                      args.ray_address, args.device, args.label, _planner_overrides(args.planner), args.physics)
     paths = write_result(result, args.out)
     print(markdown_table([result], "all"))
     print(f"wrote {paths['json']}, {paths['markdown']} and {paths['plot']}")
@@ -195,8 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0)
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
     build.add_argument("--workers", type=int, default=1)
-    build.add_argument("--physics", choices=["fast", "safe"], default="fast",
-                       help="crumple at the default (fast) physics or the safe settings (banks before clothflat 0.2)")
+    build.add_argument("--physics", choices=["safe", "fast"], default="safe",
+                       help="crumple at the default (safe) physics or the fast preset")
     build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")
@@ -255,6 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ray-address")
     ev.add_argument("--device", default="cpu")
     ev.add_argument("--label")
+    ev.add_argument("--physics", choices=["safe", "fast"], default="safe",
+                    help="the env's physics: the default (safe) or the fast preset")
     ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
                     help="planner overrides for checkpoints, e.g. population=2000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)

@@ -1,4 +1,5 @@
-# medium: about 4,000 episodes with the paper's proportions (under an hour on 2 cores at the fast physics).
+# medium: about 4,000 episodes with the paper's proportions at the fast physics preset (ClothConfig.fast():
+# 40 minutes on 2 cores): the data-size point that fits the 60-minute generation budget.
 name: medium
 version: 1.0.0
 description: The paper's data mixture at 4,000 episodes of 20 steps.
@@ -8,6 +9,7 @@ storage: image
 image_keys: [rgb, depth, mask]
 shard_episodes: 25
 states: dev
+env: {timestep: 0.01, solver_iterations: 10, noslip_iterations: 0}
 test_episodes: 40
 groups:
   - episodes: 3572

@@ -1,6 +1,6 @@
 # mix56k: the paper's full mixture, 56,100 episodes of 20 steps (about 40 core-hours: use Ray).
 name: mix56k
-version: 1.1.0  # 1.1.0: generated at the fast physics defaults of clothflat 0.2 (1.0.0: the safe settings)
+version: 1.0.0
 description: PlaNet-ClothPick's 56,100-episode mixture (56,000 train, 100 world-model test).
 seed: 0
 steps: 20

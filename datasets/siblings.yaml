@@ -1,7 +1,7 @@
 # siblings: 1,600 sibling groups of 8 candidate actions (12,800 one-step outcomes) from root states that the
 # paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 30 minutes on 2 cores).
 name: siblings
-version: 1.1.0  # 1.1.0: generated at the fast physics defaults of clothflat 0.2 (1.0.0: the safe settings)
+version: 1.0.0
 description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,600 root states.
 seed: 7
 steps: 20

@@ -1,6 +1,6 @@
 # small: about 2,000 episodes with the paper's proportions (about 40 minutes on 2 cores).
 name: small
-version: 1.1.0  # 1.1.0: generated at the fast physics defaults of clothflat 0.2 (1.0.0: the safe settings)
+version: 1.0.0
 description: The paper's data mixture at 2,000 episodes of 20 steps.
 seed: 0
 steps: 20

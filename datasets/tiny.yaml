@@ -1,6 +1,6 @@
 # tiny: tens of episodes with the paper's proportions, for tests and the demo (about 2 minutes on 2 cores).
 name: tiny
-version: 1.1.0  # 1.1.0: generated at the fast physics defaults of clothflat 0.2 (1.0.0: the safe settings)
+version: 1.0.0
 description: The paper's data mixture in miniature (24 episodes of 10 steps).
 seed: 0
 steps: 10

@@ -1,7 +1,7 @@
 """Benchmark the environment on one core: seconds per pick-and-place of the oracle's grasping actions
 (from eval states of every tier) and of random on-cloth drags, per 20-step episode, physics steps per
-second and render milliseconds, at several cloth resolutions: the default (fast) physics against the safe
-settings it falls back to (the defaults before 2026-12-15) in the same run.
+second and render milliseconds, at several cloth resolutions: the fast physics preset against the default
+(safe) physics in the same run.
 
     python scripts/bench_env.py [--actions 20] [--episodes 2] [--oracle-states 2] [--resolutions 16 25 32]
 """
@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -97,13 +96,12 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     rows = []
     for res in args.resolutions:
-        for label, cfg in (("ours (fast, default)", ClothConfig(resolution=res)),
-                           ("baseline (safe settings)", ClothConfig(resolution=res).safe())):
+        for label, cfg in (("ours (fast preset)", ClothConfig.fast(resolution=res)),
+                           ("baseline (default, safe physics)", ClothConfig(resolution=res))):
             rows.append((res, label, measure(cfg, args.actions, args.episodes, args.oracle_states)))
     if not args.no_self_collision_row:
-        cfg = ClothConfig(self_collision=True).safe()
-        cfg = replace(cfg, solver_iterations=150, safe_solver_iterations=150)
-        rows.append((16, "self-collision, safe, 150 solver iterations",
+        cfg = ClothConfig(self_collision=True, solver_iterations=150, safe_solver_iterations=150)
+        rows.append((16, "self-collision, 150 solver iterations",
                      measure(cfg, args.actions, args.episodes, args.oracle_states)))
     keys = ["s/oracle pick-place", "s/random drag", "s/episode", "steps/s", "render ms", "steps/action",
             "safe re-runs", "unstable"]

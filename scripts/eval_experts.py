@@ -1,7 +1,7 @@
 """Mean NC per tier at steps 5, 10 and 20 for scripted experts on the eval bank (a markdown table).
 
     python scripts/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
-    python scripts/eval_experts.py --physics safe     # the same at the safe physics settings (fidelity check)
+    python scripts/eval_experts.py --physics fast     # the same at the fast physics preset (fidelity check)
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.env.config import PHYSICS  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
@@ -75,13 +76,21 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--tiers", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--seed", type=int, default=0, help="policy seed = seed + state index")
-    parser.add_argument("--physics", choices=["fast", "safe"], default="fast",
-                        help="the default (fast) physics settings or the safe ones they fall back to")
+    parser.add_argument("--physics", choices=list(PHYSICS), default="safe",
+                        help="the default (safe) physics or the fast preset")
+    parser.add_argument("--env", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="ClothConfig overrides on top of --physics, e.g. noslip_iterations=2")
     args = parser.parse_args()
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         parser.error(f"unknown policies {unknown}; choose from {sorted(POLICIES)}")
-    config = ClothConfig().safe() if args.physics == "safe" else ClothConfig()
+    config = ClothConfig.for_physics(args.physics)
+    overrides = dict(pair.split("=", 1) for pair in args.env)
+    defaults = config.to_dict()
+    unknown = sorted(set(overrides) - set(defaults))
+    if unknown:
+        parser.error(f"unknown ClothConfig fields {unknown}")
+    config = ClothConfig.from_dict({**defaults, **{k: type(defaults[k])(v) for k, v in overrides.items()}})
     results = evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed, config)
     print_table(*rows(results, args.steps))
 

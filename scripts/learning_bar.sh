@@ -20,7 +20,7 @@ stop="stop_gain=0.005 stop_nc=0.9"
 [ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
 [ -f "$siblings/meta/clothflat.json" ] || clothflat generate siblings --out "$siblings" --workers 2 --resume
 mkdir -p "$out"
-[ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --physics safe --out "$heldout"
+[ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"

@@ -1,4 +1,4 @@
-"""Soak the environment at its default (fast) physics: many random and oracle actions from many crumples,
+"""Soak the environment at the fast physics preset: many random and oracle actions from many crumples,
 counting NaN states, safe-setting re-runs and unstable steps (a table; exit status 1 on any NaN).
 
     python scripts/soak_env.py                       # 100 crumples x 100 actions = 10,000 actions
@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from bench_env import on_cloth_action  # noqa: E402  (scripts/bench_env.py)
-from clothflat.env import ClothFlattenEnv  # noqa: E402
+from clothflat.env import ClothConfig, ClothFlattenEnv  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
@@ -29,7 +29,7 @@ def finite(env: ClothFlattenEnv, obs: dict) -> bool:
 
 def soak(crumples: int, actions: int, seed: int) -> dict:
     """Per crumple: `actions` actions, each the oracle's with probability 1/2, else a random on-cloth drag."""
-    env = ClothFlattenEnv()
+    env = ClothFlattenEnv(ClothConfig.fast())
     rng = np.random.default_rng(seed)
     counts = {"actions": 0, "pick-places": 0, "nan states": 0, "safe re-runs": 0, "unstable": 0}
     start = time.perf_counter()

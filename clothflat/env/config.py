@@ -7,6 +7,9 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 
+PHYSICS = ("safe", "fast")  # the names of the physics presets (ClothConfig.for_physics)
+
+
 @dataclass(frozen=True)
 class ClothConfig:
     """Every physical and rendering parameter of the environment.
@@ -27,12 +30,13 @@ class ClothConfig:
     edge_solref: tuple[float, float] = (0.004, 1.0)  # stiffness of the edge equality
     self_collision: bool = False  # cloth-cloth contacts (needs a longer solver; off by default)
 
-    # Physics. The fast defaults (scripts/bench_env.py, README "Simulation speed") run an action at about
-    # 2.9x the speed of the safe settings; an action that diverges under them is re-run once at the safe ones.
-    timestep: float = 0.01
-    solver_iterations: int = 10
+    # Physics (reference section 7). `ClothConfig.fast()` steps at 10 ms with 10 iterations and no noslip
+    # pass, 2.9x faster per action (README "Simulation speed and fidelity"); an action that diverges at
+    # the main settings is re-run once at the safe_* ones (a no-op when they are the same, as by default).
+    timestep: float = 0.005
+    solver_iterations: int = 30
     solver_tolerance: float = 1e-4
-    noslip_iterations: int = 0
+    noslip_iterations: int = 2
     safe_timestep: float = 0.005
     safe_solver_iterations: int = 30
     safe_noslip_iterations: int = 2
@@ -93,8 +97,21 @@ class ClothConfig:
         ix, iy = np.meshgrid(axis, axis, indexing="ij")
         return np.stack([ix.ravel(), iy.ravel()], axis=1)
 
+    @classmethod
+    def fast(cls, **fields) -> "ClothConfig":
+        """The fast physics preset: 10 ms steps, 10 solver iterations, no noslip pass (the safe settings stay
+        the fallback). Not the default: it changes what learned policies achieve (README)."""
+        return cls(**{"timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0, **fields})
+
+    @classmethod
+    def for_physics(cls, physics: str) -> "ClothConfig":
+        """The default ('safe') or the fast ('fast') physics, by name; another name is refused."""
+        if physics not in PHYSICS:
+            raise ValueError(f"physics {physics!r}: choose one of {PHYSICS}")
+        return cls.fast() if physics == "fast" else cls()
+
     def safe(self) -> "ClothConfig":
-        """The same scene with the safe physics settings as its main ones (the pre-2026-12 defaults)."""
+        """The same scene with the safe physics settings as its main ones (the defaults)."""
         return replace(self, timestep=self.safe_timestep, solver_iterations=self.safe_solver_iterations,
                        noslip_iterations=self.safe_noslip_iterations)
 

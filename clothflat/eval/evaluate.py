@@ -10,7 +10,7 @@ import numpy as np
 
 import clothflat
 from clothflat.cluster import init_ray
-from clothflat.env import load_states
+from clothflat.env import ClothConfig, load_states
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
 from clothflat.threads import share_cores
@@ -18,14 +18,16 @@ from clothflat.threads import share_cores
 
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
              workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
-             label: str | None = None, overrides: dict | None = None) -> dict:
-    """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) and return the result dict."""
+             label: str | None = None, overrides: dict | None = None, physics: str = "safe") -> dict:
+    """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) at the `physics` preset ("safe", the
+    default, or "fast") and return the result dict."""
     overrides = overrides or {}
+    ClothConfig.for_physics(physics)  # refuses an unknown name before any work
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states)
     indices = select_states(bank, episodes)
     chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
-    args = [(policy, chunk, states, steps, seed, device, overrides, label) for chunk in chunks]
+    args = [(policy, chunk, states, steps, seed, device, overrides, label, physics) for chunk in chunks]
     if backend == "ray":
         import ray  # optional at run time: only --backend ray needs it
 
@@ -44,7 +46,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
         "label": label or Path(policy).name,
         "policy": policy,
         "config": {"states": states, "episodes": len(indices), "steps": steps, "seed": seed, "overrides": overrides,
-                   "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__},
+                   "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__, "physics": physics},
         "transition_parameters": getattr(actor, "parameters", None),
         "summary": summarise(episodes_out),
         "episodes": episodes_out,

@@ -155,7 +155,8 @@ def test_divergence_restores_the_pre_action_state(env, monkeypatch):
         env.sim.pick_and_place(np.zeros(2), np.ones(2) * 0.1)
 
 
-def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(env, monkeypatch):
+def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(monkeypatch):
+    env = ClothFlattenEnv(ClothConfig.fast())
     env.reset(seed=6)
     start = env.get_state()
     action = np.array([0.0, 0.0, 0.3, 0.2])
@@ -183,12 +184,16 @@ def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(env,
         assert obs_safe["rgb"].tobytes() == obs["rgb"].tobytes()
     finally:
         safe.close()
+        env.close()
 
 
-def test_safe_settings_default_to_the_previous_physics():
-    safe = ClothConfig().safe()
-    assert (safe.timestep, safe.solver_iterations, safe.noslip_iterations) == (0.005, 30, 2)
-    assert safe.safe() == safe
+def test_the_default_physics_is_the_safe_one_and_fast_is_a_preset():
+    default, fast = ClothConfig(), ClothConfig.fast()
+    assert default.safe() == default == ClothConfig.for_physics("safe")
+    assert (fast.timestep, fast.solver_iterations, fast.noslip_iterations) == (0.01, 10, 0)
+    assert fast.safe() == default and ClothConfig.for_physics("fast") == fast
+    with pytest.raises(ValueError, match="'quick'"):
+        ClothConfig.for_physics("quick")
     for field in ("safe_timestep", "solver_iterations", "safe_noslip_iterations"):
         with pytest.raises(ValueError, match=field):
             ClothConfig(**{field: -1})
