@@ -12,7 +12,9 @@ seconds, and stock `LeRobotDataset` reads it.
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +46,9 @@ def view_state(nc, step) -> np.ndarray:
 
 def write_view(src: str | Path, out: str | Path, image: str = "rgb") -> Path:
     """Write the view of the dataset at `src` with camera `image` into the new folder `out`; returns `out`.
-    A dataset without that camera or without the NC column is refused, and `out` must not exist."""
+    A dataset without that camera or without the NC column is refused, and `out` must not exist. Writers
+    racing for the same `out` (two trainings started at once) each build their own temporary folder; the
+    first rename wins and the others, byte-identical, are discarded."""
     src, out = Path(src), Path(out)
     columns = view_columns(image)
     info = load_info(src)
@@ -53,7 +57,7 @@ def write_view(src: str | Path, out: str | Path, image: str = "rgb") -> Path:
         raise ValueError(f"{src} cannot give an {image!r} view: it has no {', '.join(missing)}")
     if out.exists():
         raise FileExistsError(f"{out} exists: a view is written into a new folder")
-    tmp = out.with_name(out.name + ".partial")
+    tmp = out.with_name(f"{out.name}.partial-{os.getpid()}-{threading.get_ident()}")
     shutil.rmtree(tmp, ignore_errors=True)
     for file in sorted((src / "data").glob("chunk-*/file-*.parquet")):
         target = tmp / file.relative_to(src)
@@ -77,7 +81,12 @@ def write_view(src: str | Path, out: str | Path, image: str = "rgb") -> Path:
     if meta.exists():
         (tmp / "meta" / "clothflat.json").write_text(json.dumps(
             {**json.loads(meta.read_text()), "view": {"of": str(src), "image": image, "state": STATE_NAMES}}, indent=2))
-    tmp.rename(out)
+    try:
+        tmp.rename(out)
+    except OSError:
+        if not (out / "meta" / "info.json").exists():
+            raise
+        shutil.rmtree(tmp)  # another writer finished the same view first
     return out
 
 

@@ -46,7 +46,11 @@ def ensure_view(root: Path, camera: str) -> Path:
     """The dataset's view with `camera`, written on first use (a digest of the dataset names it)."""
     view = root / ".cache" / f"view-{camera}-{dataset_digest(root)[:16]}"
     if not (view / "meta" / "info.json").exists():
-        write_view(root, view, camera)
+        try:
+            write_view(root, view, camera)
+        except FileExistsError:  # another training wrote it between the check and the write
+            if not (view / "meta" / "info.json").exists():
+                raise
     return view
 
 

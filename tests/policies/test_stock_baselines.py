@@ -106,3 +106,16 @@ def test_shipped_stock_presets_are_valid_configs(preset):
         assert config.pretrained_backbone_weights is None  # nothing may be downloaded
     if kind == "tdmpc":
         assert config.n_action_repeats == 1
+
+
+def test_writers_racing_for_one_view_both_get_it(dataset, tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    out = tmp_path / "raced"
+    with ThreadPoolExecutor(2) as pool:
+        results = list(pool.map(lambda _: write_view(dataset, out), range(2)))
+    assert results == [out, out] and not list(tmp_path.glob("raced.partial*"))
+    single = write_view(dataset, tmp_path / "single")
+    for file in sorted(p.relative_to(single) for p in single.rglob("*") if p.is_file()):
+        assert (out / file).read_bytes() == (single / file).read_bytes(), file
+
