@@ -107,3 +107,13 @@ def test_a_split_of_a_bank_file_by_suffix(tmp_path):
     path = bank.save(tmp_path / "bank.npz")
     assert len(load_states(f"{path}:eval")) == len(bank.split("eval")) == 100
     assert len(load_states(str(path))) == len(bank)
+
+
+def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it():
+    default = evaluate("mask-random", episodes=2, steps=2)
+    fast = evaluate("mask-random", episodes=2, steps=2, physics="fast")
+    assert default["config"]["physics"] == "safe" and fast["config"]["physics"] == "fast"
+    # the same seeded actions from the same states end differently under the other physics
+    assert [e["nc"] for e in default["episodes"]] != [e["nc"] for e in fast["episodes"]]
+    with pytest.raises(ValueError, match="'quick'"):
+        evaluate("mask-random", episodes=1, steps=1, physics="quick")
