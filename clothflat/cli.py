@@ -120,7 +120,9 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
 
 
-def _planner_overrides(values: list[str]) -> dict:
+def key_values(values: list[str] | None) -> dict:
+    """`KEY=VALUE` strings as a dict, each value read as JSON where it parses (numbers, true/false, lists),
+    else kept as the string."""
     out = {}
     for item in values or []:
         key, _, raw = item.partition("=")
@@ -136,7 +138,7 @@ def _eval(args: argparse.Namespace) -> None:
     from clothflat.eval.report import markdown_table
 
     result = evaluate(args.policy, args.states, args.episodes, args.steps, args.seed, args.workers, args.backend,
-                      args.ray_address, args.device, args.label, _planner_overrides(args.planner), args.physics)
+                      args.ray_address, args.device, args.label, key_values(args.planner), args.physics)
     paths = write_result(result, args.out)
     print(markdown_table([result], "all"))
     print(f"wrote {paths['json']}, {paths['markdown']} and {paths['plot']}")

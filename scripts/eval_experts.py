@@ -14,6 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
+from clothflat.cli import key_values  # noqa: E402
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.env.config import PHYSICS  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
@@ -84,13 +85,10 @@ def main() -> None:
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         parser.error(f"unknown policies {unknown}; choose from {sorted(POLICIES)}")
-    config = ClothConfig.for_physics(args.physics)
-    overrides = dict(pair.split("=", 1) for pair in args.env)
-    defaults = config.to_dict()
-    unknown = sorted(set(overrides) - set(defaults))
-    if unknown:
-        parser.error(f"unknown ClothConfig fields {unknown}")
-    config = ClothConfig.from_dict({**defaults, **{k: type(defaults[k])(v) for k, v in overrides.items()}})
+    try:
+        config = ClothConfig.from_dict({**ClothConfig.for_physics(args.physics).to_dict(), **key_values(args.env)})
+    except (TypeError, ValueError) as err:
+        parser.error(f"--env {' '.join(args.env)}: {err}")
     results = evaluate(args.policies, args.per_tier, args.steps, args.tiers, args.seed, config)
     print_table(*rows(results, args.steps))
 

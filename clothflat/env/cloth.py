@@ -227,9 +227,9 @@ class ClothSim:
             return PickPlaceResult(False, vertex, self._carry(vertex, place_xy))
         except SimulationDiverged:
             self.set_state(before)
-        if self.config.safe() == self.config:
-            self.divergences += 1
-            raise SimulationDiverged("MuJoCo diverged at the safe settings")
+            if self.config.safe() == self.config:  # already at the safe settings: nothing to re-run at
+                self.divergences += 1
+                raise
         self.safe_reruns += 1
         self._use_physics(self.config.safe())
         try:

@@ -141,11 +141,12 @@ class PixelSACPolicy(PreTrainedPolicy):
                 q1, q2 = self.target.q(self.target.encoder(view), next_action)
                 targets.append(reward + c.discount * (torch.min(q1, q2) - temperature * next_log_prob))
             target = torch.stack(targets).mean(0)
+        encoded = [self.critic.encoder(view) for view in views]  # the first also serves the actor and CURL
         critic_loss = 0.0
-        for view in views:
-            q1, q2 = self.critic.q(self.critic.encoder(view), action)
+        for view_features in encoded:
+            q1, q2 = self.critic.q(view_features, action)
             critic_loss = critic_loss + (((q1 - target) ** 2 + (q2 - target) ** 2)[valid]).mean() / len(views)
-        features = self.critic.encoder(views[0]).detach()
+        features = encoded[0].detach()
         policy_action, log_prob = self.actor(features)
         with frozen(self.critic):
             q_pi = torch.min(*self.critic.q(features, policy_action))
@@ -155,7 +156,7 @@ class PixelSACPolicy(PreTrainedPolicy):
         terms = {"critic": critic_loss, "actor": actor_loss, "temperature_loss": temperature_loss}
         loss = critic_loss + actor_loss + temperature_loss
         if self.curl_w is not None:
-            terms["curl"] = self._contrastive(views[0], self._shift(obs))
+            terms["curl"] = self._contrastive(encoded[0], self._shift(obs))
             loss = loss + c.curl_scale * terms["curl"]
         if self.training:
             self.updates += 1
@@ -169,9 +170,9 @@ class PixelSACPolicy(PreTrainedPolicy):
             return images
         return random_shift(images, self.config.shift_pad)
 
-    def _contrastive(self, query_view: Tensor, key_view: Tensor) -> Tensor:
-        """CURL's InfoNCE: each query's positive is the moving-average encoder's key of the same observation."""
-        query = self.critic.encoder(query_view)
+    def _contrastive(self, query: Tensor, key_view: Tensor) -> Tensor:
+        """CURL's InfoNCE between the online encoder's `query` features and the moving-average encoder's keys
+        of another shift of the same observations: each query's positive is its own observation's key."""
         with torch.no_grad():
             key = self.target.encoder(key_view)
         logits = query @ self.curl_w @ key.T
