@@ -2,7 +2,7 @@
 done once, only on-mask samples scored) against a straightforward batched implementation (every sample
 rolled through the full transition and reward head, off-mask samples then discarded), fp32 and bf16
 autocast, at the paper's model size and budget (5000 samples x 100 iterations), and ours with each
-conditioning lever (action-local features, Fourier features) and the stop rule.
+conditioning lever (action-local features, Fourier features), the stop rule and the view ensemble.
 
     python scripts/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
 """
@@ -31,6 +31,8 @@ VARIANTS = {
     "ours + action_local": {"action_local": True},
     "ours + action_fourier=4": {"action_fourier": 4},
     "ours + stop rule (head nc)": {"head": "nc", "stop_gain": 0.005},
+    "ours + action_local, views=4": {"action_local": True, "views": 4},
+    "ours + action_local, views=8": {"action_local": True, "views": 8},
 }
 
 

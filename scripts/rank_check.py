@@ -12,6 +12,7 @@ members' scores and heads.
 
     python scripts/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
     python scripts/rank_check.py A B A+B --ensemble min
+    python scripts/rank_check.py pretrained:cpu-small --planner views=4   # the view ensemble's ranking
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot  # noqa: E402
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.eval.runner import make_actor  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
-from clothflat.policies.planet_clothpick.modeling_planet_clothpick import expected_gain  # noqa: E402
+from clothflat.cli import key_values  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
 
@@ -57,13 +58,14 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     """The planner's score, the head's first output (next NC or reward) and the planner's objective under
     `planner_objective=gain` (NaN without an NC head) for each candidate."""
     policy.reset()
-    encoded = policy.encode_observation(observation_to_lerobot(obs))
+    encoded = policy.encode_observation(observation_to_lerobot(obs), policy.config.views)
     state = policy.posterior(encoded)
     actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
-    scorer = policy.scorer(state, encoded)
-    head = scorer.head(actions)
-    gain = expected_gain(policy.model.head(state.features())[:, 0], head) if policy.config.head == "nc" else torch.full((len(head),), np.nan)
-    return scorer(actions).numpy(), head[:, 0].numpy(), gain.numpy()
+    score = policy.view_scorer(state, encoded)(actions).numpy()
+    if policy.config.head != "nc":
+        return score, policy.scorer(state.row(0), encoded.row(0)).head(actions)[:, 0].numpy(), np.full(len(score), np.nan)
+    heads, gains = policy.view_heads(state, encoded, actions)  # the mean over views, like the planner's
+    return score, heads[..., 0].mean(0).numpy(), gains.mean(0).numpy()
 
 
 def signed(values: list[float]) -> str:
@@ -101,10 +103,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--ensemble", choices=("mean", "min"), default="mean",
                         help="how an A+B spec combines its members' predictions")
+    parser.add_argument("--planner", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="acting overrides for every checkpoint, e.g. views=4 population=500 iterations=10")
     args = parser.parse_args()
+    overrides = key_values(args.planner)
     bank, env = load_states("eval"), ClothFlattenEnv()
     states = [int(i) for t in args.tiers for i in np.flatnonzero(bank.tier == t)[: args.per_tier]]
-    loaded = {path: make_actor(path, args.seed) for spec in args.checkpoints for path in spec.split("+")}
+    loaded = {path: make_actor(path, args.seed, **overrides) for spec in args.checkpoints for path in spec.split("+")}
     actors = [[loaded[path] for path in spec.split("+")] for spec in args.checkpoints]
     rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": [], "gain_change": [],
                    "planned": []} for path in args.checkpoints}

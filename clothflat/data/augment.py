@@ -10,6 +10,11 @@ from __future__ import annotations
 import torch
 
 
+# The eight symmetries in the order a test-time view ensemble takes them: the identity, the half turn and
+# the two flips first (the first 2 and the first 4 are each closed under composition), then the quarter turns.
+VIEWS = ((0, False), (2, False), (0, True), (2, True), (1, False), (3, False), (1, True), (3, True))
+
+
 def transform_points(points: torch.Tensor, k: int, flip: bool) -> torch.Tensor:
     """Apply a symmetry to pixel-space points (..., 2)."""
     x, y = points[..., 0], points[..., 1]

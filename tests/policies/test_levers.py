@@ -142,6 +142,10 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"planner_objective": "gain"}, "head='reward'"),
     ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
     ({"pick_map_scale": 1.0, "pick_seed_std": 0.0}, "pick_seed_std=0.0"),
+    ({"views": 3}, "views=3"),
+    ({"views": True}, "views=True"),
+    ({"view_pessimism": -1.0}, "view_pessimism=-1.0"),
+    ({"view_pessimism": float("nan")}, "view_pessimism=nan"),
 ])
 def test_bad_lever_values_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):

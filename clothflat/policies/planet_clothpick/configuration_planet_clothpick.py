@@ -51,6 +51,11 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     feature map predicts, per cell, the NC change that a pick there led to in the data (trained at each
     transition's pick pixel); when acting, CEM's first iteration samples picks around the best cell on the
     mask with std `pick_seed_std` instead of from the whole view.
+    View ensemble (`views` 1, 2, 4 or 8; 1 is off): the observation is also seen under `views` - 1 of the
+    image symmetries that training augments with (half turn, flips, quarter turns), each with its own
+    belief; a candidate's score is the mean over views of its score with the action carried into each view,
+    minus `view_pessimism` times their standard deviation (an error of one view is seldom shared by all,
+    so CEM finds fewer actions that only fool the model). The stop rule reads the mean over views.
     Stop rule (`head` nc; off while `stop_gain` is None): when the planned action's predicted NC gain is
     below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
     nothing; `policy.stopped` says so).
@@ -106,6 +111,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     stop_gain: float | None = None
     stop_nc: float = 0.9
     pick_seed_std: float = 0.2
+    views: int = 1
+    view_pessimism: float = 0.0
     seed: int = 0
 
     def __post_init__(self):
@@ -147,6 +154,11 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
                 and self.pick_map_scale >= 0):
             raise ValueError(f"planet_clothpick pick_map_scale={self.pick_map_scale!r} must be a finite number >= 0")
         self.check_fields(positive=("pick_seed_std",))
+        if self.views not in (1, 2, 4, 8) or isinstance(self.views, bool):
+            raise ValueError(f"planet_clothpick views={self.views!r}: choose one of (1, 2, 4, 8)")
+        if not (isinstance(self.view_pessimism, (int, float)) and math.isfinite(self.view_pessimism)
+                and self.view_pessimism >= 0):
+            raise ValueError(f"planet_clothpick view_pessimism={self.view_pessimism!r} must be a finite number >= 0")
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from clothflat.data.augment import add_noise, quantise, random_symmetry_batch
+from clothflat.data.augment import VIEWS, add_noise, quantise, random_symmetry_batch, transform_action, transform_image
 from clothflat.env.rewards import PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
@@ -200,25 +200,25 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = self.config
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
-        encoded = self.encode_observation(batch)
-        state = self.posterior(encoded, filtered=c.belief == "filter")
-        mask = self._plan_mask(batch, state)
+        encoded = self.encode_observation(batch, c.views)
+        state = self.posterior(encoded, filtered=c.belief == "filter")  # one belief per view
+        mask = self._plan_mask(batch, state.row(0))
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
                         mask_pick=mask is not None, stop_std=c.planner_stop_std)
         autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
             else contextlib.nullcontext()
         self.last_plan_trace = []
-        later = self._later_masks(state) if c.horizon > 1 and "mask" in self.model.decoders and mask is not None \
+        later = self._later_masks(state.row(0)) if c.horizon > 1 and "mask" in self.model.decoders and mask is not None \
             else None
         with autocast:
-            plan = cem_plan(self.scorer(state, encoded), cem, mask, self._planner_rng, device, self.last_plan_trace,
-                            later, self.seeded_start(encoded, mask))
+            plan = cem_plan(self.view_scorer(state, encoded), cem, mask, self._planner_rng, device,
+                            self.last_plan_trace, later, self.seeded_start(encoded.row(0), mask))
         action = plan[:1].float()
         self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action)
         if self.stopped:
             action = no_op_action(observed_mask(batch), device)
         self._belief = state
-        self._last_input = self.model.action_input(action, encoded)
+        self._last_input = self.model.action_input(self.in_views(action), encoded).flatten(0, 1)
         return action
 
     # --- planning helpers -----------------------------------------------------------------------
@@ -238,9 +238,17 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         std[0, :2] = c.pick_seed_std
         return mean, std
 
-    def encode_observation(self, batch: dict[str, Tensor]) -> Encoded:
-        """The model's encoding (B = T = 1) of one observation batch."""
-        return self.model.encode(to_model_images(batch_images(batch, self.config.input_keys)))
+    def encode_observation(self, batch: dict[str, Tensor], views: int = 1) -> Encoded:
+        """The model's encoding (B = T = 1) of one observation batch; with `views` > 1 that of the observation
+        under each of the first `views` symmetries (B = views, the identity first)."""
+        images = batch_images(batch, self.config.input_keys)
+        if views > 1:
+            images = {k: torch.cat([transform_image(v, *view) for view in VIEWS[:views]]) for k, v in images.items()}
+        return self.model.encode(to_model_images(images))
+
+    def in_views(self, actions: Tensor) -> Tensor:
+        """Actions (N, ..., 4) carried into each of the config's views -> (views, N, ..., 4)."""
+        return torch.stack([transform_action(actions, *view) for view in VIEWS[:self.config.views]])
 
     def posterior(self, encoded: Encoded, filtered: bool = False) -> RSSMState:
         """The posterior state of an encoded observation: from a zero belief, or, with `filtered`, from the
@@ -255,13 +263,35 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
     def should_stop(self, state: RSSMState, encoded: Encoded, action: Tensor) -> bool:
         """The stop rule: the predicted NC of the current state is at least `stop_nc` and the planned
-        action's expected gain, (1 - P(mis-pick)) (NC' - NC now), is below `stop_gain`."""
+        action's expected gain, (1 - P(mis-pick)) (NC' - NC now), is below `stop_gain` (both the mean over
+        the views of `state` and `encoded`, one per batch row)."""
         c = self.config
-        nc_now = self.model.head(state.features())[0, 0].float()
-        if float(nc_now) < c.stop_nc:
+        nc_now = self.model.head(state.features())[:, 0].float()  # (views,)
+        if float(nc_now.mean()) < c.stop_nc:
             return False
-        out = OneStepScorer(self.model, state, encoded, None).head(action[:, None].float())
-        return float(expected_gain(nc_now, out.float())[0]) < c.stop_gain
+        _, gains = self.view_heads(state, encoded, action[:, None].float())
+        return float(gains.mean()) < c.stop_gain
+
+    def view_heads(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> tuple[Tensor, Tensor]:
+        """For first actions (N, 1, 4): the NC head's raw outputs after each, per view (views, N, 2), and the
+        expected NC gain of each, per view (views, N)."""
+        nc_now = self.model.head(state.features())[:, 0].float()
+        outs = torch.stack([OneStepScorer(self.model, state.row(g), encoded.row(g), None).head(a).float()
+                            for g, a in enumerate(self.in_views(actions))])
+        return outs, torch.stack([expected_gain(nc_now[g], out) for g, out in enumerate(outs)])
+
+    def view_scorer(self, state: RSSMState, encoded: Encoded):
+        """score(actions (N, H, 4)) -> (N,): the mean over the views (batch rows of `state` and `encoded`)
+        of `scorer` with the actions carried into each view, less `view_pessimism` times their std."""
+        scorers = [self.scorer(state.row(g), encoded.row(g)) for g in range(self.config.views)]
+        if len(scorers) == 1:
+            return scorers[0]
+
+        def score(actions: Tensor) -> Tensor:
+            values = torch.stack([f(a) for f, a in zip(scorers, self.in_views(actions))])
+            return values.mean(0) - self.config.view_pessimism * values.std(0, unbiased=False)
+
+        return score
 
     def scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1) of the

@@ -33,6 +33,10 @@ class RSSMState:
     def features(self) -> torch.Tensor:
         return torch.cat([self.h, self.z], dim=-1)
 
+    def row(self, index: int) -> RSSMState:
+        """Batch element `index`, keeping a batch dimension of 1."""
+        return RSSMState(*(getattr(self, f)[index:index + 1] for f in ("h", "z", "mean", "std")))
+
 
 
 def stack_states(states: list[RSSMState], dim: int = 1) -> RSSMState:

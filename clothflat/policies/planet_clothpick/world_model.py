@@ -68,6 +68,10 @@ class Encoded:
     embed: torch.Tensor
     maps: list[torch.Tensor]
 
+    def row(self, index: int) -> Encoded:
+        """Batch element `index`, keeping a batch dimension of 1."""
+        return Encoded(self.embed[index:index + 1], [m[index:index + 1] for m in self.maps])
+
 
 class WorldModel(nn.Module):
     """Encoder of the input keys, RSSM, decoders of the output keys, and a reward or next-NC head.
