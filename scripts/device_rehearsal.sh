@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Rehearse the GPU machine's run on this CPU: a fresh virtual environment holding only what that machine's
 # Python holds (the `device` lines of scripts/device_wheels.txt, at clothflat's installed versions), then
-# scripts/gpu_run.sh end to end with a tiny budget, the wheels installed with --no-index from .whl/ and the
+# scripts/gpu_run.sh end to end with a tiny budget, the wheels rebuilt from .whlpack/ and installed with --no-index, and the
 # whole run in a network namespace of its own (no network at all) where `unshare -n` is allowed.
 #   scripts/device_rehearsal.sh [OUT=outputs/device-rehearsal]
 # The stand-in is built once (VENV, default /tmp/devicesim; pip's index, the only step with network);
-# .whl/ is made by scripts/device_wheels.sh when absent. Tiny settings: recipe tiny scaled to 4 episodes,
+# .whlpack/ is made by scripts/device_wheels.sh when absent. Tiny settings: recipe tiny scaled to 4 episodes,
 # policies/cpu-tiny.json capped at TRAIN_STEPS [4] updates within a 1-minute budget (planner 100 x 3),
 # 2 evaluation episodes of 3 steps, and measurements at toy sizes. Every process runs at nice 19 with one
 # thread (this machine is shared).
@@ -30,7 +30,7 @@ if [ ! -f "$venv/.device-set" ]; then
 fi
 "$venv/bin/python" -P -c 'import importlib.util as u, sys; bad = [m for m in ("lerobot", "mujoco", "datasets", "gymnasium",
 "draccus", "av", "ray", "rerun") if u.find_spec(m)]; sys.exit(f"stand-in holds {bad}" if bad else 0)'
-[ -n "$(ls .whl/*.whl 2>/dev/null)" ] || scripts/device_wheels.sh
+[ -f .whlpack/wheels.tar.xz ] || scripts/device_wheels.sh  # the run installs from the packed form
 
 echo "== rehearsal: scripts/gpu_run.sh on CPU in $venv"
 rm -rf "$out" /tmp/devicesim-site /tmp/devicesim-run

@@ -3,7 +3,8 @@
 # what its Python already holds: the `carry` lines of scripts/device_wheels.txt.
 #   scripts/device_wheels.sh [--print] [DIR=.whl]
 # --print    only print the wheel list (NAME==VERSION, one a line) and exit
-# DIR is git-ignored (/.whl/ in .gitignore); name it in the device call's `carry`. Prints the total size.
+# DIR is git-ignored (/.whl/ in .gitignore). Also packs them into .whlpack/wheels.tar.xz (PACK), the folder
+# to name in the device call's `carry`. Prints both sizes.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 list="$root/scripts/device_wheels.txt"
@@ -40,3 +41,8 @@ count=$(ls "$dir"/*.whl | wc -l)
 expected=${#carry[@]}
 [ "$count" = "$expected" ] || { echo "expected $expected wheels in $dir, found $count" >&2; exit 1; }
 echo "$count wheels in $dir: $(du -ch "$dir"/*.whl | tail -1 | cut -f1) ($(du -cb "$dir"/*.whl | tail -1 | cut -f1) bytes)"
+# What travels: the wheels' files as one xz archive in PACK (default .whlpack beside DIR, git-ignored),
+# a third of their size off; gpu_run.sh rebuilds the wheels from it before pip installs them.
+pack="${PACK:-$(dirname "$dir")/.whlpack}"
+nice -n 19 "$py" "$root/scripts/wheel_pack.py" pack "$dir" "$pack"
+echo "carry $pack: $(du -h "$pack/wheels.tar.xz" | cut -f1) ($(stat -c %s "$pack/wheels.tar.xz") bytes)"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The GPU machine's run, as it is (Python 3.12 with torch, no network): install the carried wheels (.whl/,
-# from scripts/device_wheels.sh) with --no-index into a target folder, put clothflat on PYTHONPATH without
+# The GPU machine's run, as it is (Python 3.12 with torch, no network): install the carried wheels (.whlpack/
+# or .whl/, from scripts/device_wheels.sh) with --no-index into a target folder, put clothflat on PYTHONPATH without
 # building anything, measure the two GPU figures, generate a dataset on all cores, train the CPU-bar recipe
 # (policies/cpu-small.json) on CUDA within a minutes budget, evaluate ClothMaskPick-MPC, MPC-CEM, the oracle
 # and doing nothing, and write at most 8 files flat into OUT. One command of at most 10 minutes in all.
@@ -32,11 +32,16 @@ stage "install"
 if [ -d .gl ] && ls .gl/*.deb >/dev/null 2>&1; then  # carried GL loaders (device README), if any
   for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig
 fi
-if ls .whl/*.whl >/dev/null 2>&1; then
-  "$py" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$site" .whl/*.whl
+wheels=.whl
+if [ -f .whlpack/wheels.tar.xz ]; then  # the packed form that travels (scripts/wheel_pack.py)
+  wheels="$work/wheels"; rm -rf "$wheels"
+  "$py" scripts/wheel_pack.py unpack .whlpack/wheels.tar.xz "$wheels"
+fi
+if ls "$wheels"/*.whl >/dev/null 2>&1; then
+  "$py" -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target "$site" "$wheels"/*.whl
   export PYTHONPATH="$site:$repo${PYTHONPATH:+:$PYTHONPATH}"
 else
-  echo "no .whl/ here: using what $py already imports (scripts/device_wheels.sh makes the folder)"
+  echo "no .whlpack/ or .whl/ here: using what $py already imports (scripts/device_wheels.sh makes them)"
   export PYTHONPATH="$repo${PYTHONPATH:+:$PYTHONPATH}"
 fi
 export MUJOCO_GL=egl PYTHONUNBUFFERED=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false
