@@ -23,7 +23,9 @@ def use_loopback() -> None:
 
 
 def init_ray(address: str | None = None, num_cpus: int | None = None) -> None:
-    """Connect to the Ray cluster at `address` ("auto", "HOST:PORT"), or start a local one on loopback."""
+    """Connect to the Ray cluster at `address` ("auto", "HOST:PORT"), or start a new local one on loopback
+    (without an address Ray itself would join whatever local cluster `RAY_ADDRESS` or its last-cluster file
+    names, e.g. another user's)."""
     import ray  # optional: only the Ray backends need it
 
     if ray.is_initialized():
@@ -32,7 +34,7 @@ def init_ray(address: str | None = None, num_cpus: int | None = None) -> None:
     if address is None or address.split(":")[0] in (LOOPBACK, "localhost"):
         use_loopback()
         options["_node_ip_address"] = LOOPBACK
-    if address is None:
-        ray.init(num_cpus=num_cpus, **options)
+    if address is None:  # "local": a new cluster of our own, never one some other process left running
+        ray.init(address="local", num_cpus=num_cpus, **options)
     else:
         ray.init(address=address, **options)

@@ -1,6 +1,9 @@
-"""Local Ray clusters listen on loopback only, and a two-node loopback cluster gives the same data."""
+"""Local Ray clusters listen on loopback only, and a two-node loopback cluster gives the same data and evaluation."""
 
 import ipaddress
+import subprocess
+import sys
+import time
 
 import psutil
 import pytest
@@ -8,6 +11,7 @@ import pytest
 from clothflat.cluster import LOOPBACK, init_ray, use_loopback
 from clothflat.data.generate import generate
 from clothflat.data.hub import dataset_digest
+from clothflat.eval.evaluate import evaluate
 
 
 def test_a_local_ray_cluster_binds_to_loopback_only():
@@ -26,7 +30,30 @@ def test_a_local_ray_cluster_binds_to_loopback_only():
         ray.shutdown()
 
 
-def test_a_two_node_loopback_cluster_generates_the_same_bytes(dataset, recipe, tmp_path):
+def test_a_local_cluster_is_our_own_even_when_another_is_running(tmp_path):
+    ray = pytest.importorskip("ray")
+    ready = tmp_path / "other.address"
+    other = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from ray.cluster_utils import Cluster; from clothflat.cluster import use_loopback; "
+        "use_loopback(); c = Cluster(initialize_head=True, head_node_args={'num_cpus': 1, "
+        "'node_ip_address': '127.0.0.1', 'include_dashboard': False}); "
+        "open(sys.argv[1], 'w').write(c.address); time.sleep(120)"), str(ready)])
+    try:
+        deadline = time.time() + 90
+        while not (ready.exists() and ready.read_text()) and time.time() < deadline and other.poll() is None:
+            time.sleep(0.5)
+        assert ready.exists(), "the other cluster did not start"
+        init_ray(num_cpus=1)  # Ray alone would join the other one (its last-cluster file names it)
+        try:
+            assert ray.get_runtime_context().gcs_address != ready.read_text()
+        finally:
+            ray.shutdown()
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_a_two_node_loopback_cluster_generates_the_same_bytes_and_evaluates_alike(dataset, recipe, tmp_path):
     ray = pytest.importorskip("ray")
     from ray.cluster_utils import Cluster
 
@@ -37,12 +64,17 @@ def test_a_two_node_loopback_cluster_generates_the_same_bytes(dataset, recipe, t
     try:
         assert cluster.address.startswith(LOOPBACK + ":")
         out = generate(recipe, tmp_path / "two-nodes", backend="ray", ray_address=cluster.address, progress=False)
+        on_cluster = evaluate("oracle", episodes=4, steps=3, seed=2, workers=2, backend="ray",
+                              ray_address=cluster.address)
         nodes = [n for n in ray.nodes() if n["Alive"]]
         assert len(nodes) == 2 and {n["NodeManagerAddress"] for n in nodes} == {LOOPBACK}
     finally:
         ray.shutdown()
         cluster.shutdown()
     assert dataset_digest(out) == dataset_digest(dataset)
+    local = evaluate("oracle", episodes=4, steps=3, seed=2, workers=1)
+    for key in ("bank_index", "nc", "ni", "actions", "mispick"):
+        assert [e[key] for e in on_cluster["episodes"]] == [e[key] for e in local["episodes"]], key
 
 
 def _is_loopback(address: str) -> bool:
