@@ -31,6 +31,7 @@ from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.eval.runner import make_actor  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
 from clothflat.cli import key_values  # noqa: E402
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import expected_gain  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
 
@@ -62,10 +63,11 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     state = policy.posterior(encoded)
     actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
     score = policy.view_scorer(state, encoded)(actions).numpy()
+    heads = policy.view_heads(state, encoded, actions)  # (views, N, outputs): means over views, like the planner's
     if policy.config.head != "nc":
-        return score, policy.scorer(state.row(0), encoded.row(0)).head(actions)[:, 0].numpy(), np.full(len(score), np.nan)
-    heads, gains = policy.view_heads(state, encoded, actions)  # the mean over views, like the planner's
-    return score, heads[..., 0].mean(0).numpy(), gains.mean(0).numpy()
+        return score, heads[..., 0].mean(0).numpy(), np.full(len(score), np.nan)
+    gain = expected_gain(policy.model.head(state.features())[:, :1], heads).mean(0)
+    return score, heads[..., 0].mean(0).numpy(), gain.numpy()
 
 
 def signed(values: list[float]) -> str:

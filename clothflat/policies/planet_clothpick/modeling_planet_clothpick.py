@@ -57,9 +57,9 @@ def no_op_action(mask: Tensor | None, device) -> Tensor:
 
 
 def expected_gain(nc_now: Tensor, out: Tensor) -> Tensor:
-    """(1 - P(mis-pick)) (NC' - NC now) from NC-head outputs (N, 2) [NC', mis-pick logit]: the NC an action
-    is expected to add (a mis-pick moves nothing)."""
-    return (1 - torch.sigmoid(out[:, 1].float())) * (out[:, 0].float().clamp(0, 1) - nc_now.float())
+    """(1 - P(mis-pick)) (NC' - NC now) from NC-head outputs (..., 2) [NC', mis-pick logit]: the NC an action
+    is expected to add (a mis-pick moves nothing); `nc_now` broadcasts against out[..., 0]."""
+    return (1 - torch.sigmoid(out[..., 1].float())) * (out[..., 0].float().clamp(0, 1) - nc_now.float())
 
 
 class OneStepScorer:
@@ -269,16 +269,14 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         nc_now = self.model.head(state.features())[:, 0].float()  # (views,)
         if float(nc_now.mean()) < c.stop_nc:
             return False
-        _, gains = self.view_heads(state, encoded, action[:, None].float())
+        gains = expected_gain(nc_now[:, None], self.view_heads(state, encoded, action[:, None].float()))
         return float(gains.mean()) < c.stop_gain
 
-    def view_heads(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> tuple[Tensor, Tensor]:
-        """For first actions (N, 1, 4): the NC head's raw outputs after each, per view (views, N, 2), and the
-        expected NC gain of each, per view (views, N)."""
-        nc_now = self.model.head(state.features())[:, 0].float()
-        outs = torch.stack([OneStepScorer(self.model, state.row(g), encoded.row(g), None).head(a).float()
+    def view_heads(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> Tensor:
+        """The head's raw outputs after each first action (N, 1, 4) carried into each view (the batch rows of
+        `state` and `encoded`) -> (views, N, outputs)."""
+        return torch.stack([OneStepScorer(self.model, state.row(g), encoded.row(g), None).head(a).float()
                             for g, a in enumerate(self.in_views(actions))])
-        return outs, torch.stack([expected_gain(nc_now[g], out) for g, out in enumerate(outs)])
 
     def view_scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> (N,): the mean over the views (batch rows of `state` and `encoded`)
