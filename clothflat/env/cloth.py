@@ -21,7 +21,7 @@ POSITION_LIMIT = 5.0  # a vertex this far from the origin (m) means the simulati
 
 
 class SimulationDiverged(RuntimeError):
-    """The physics produced NaN, a bad-acceleration warning or runaway positions."""
+    """The physics produced NaN, a bad-acceleration warning, runaway positions or a MuJoCo fatal error."""
 
 
 @dataclass
@@ -193,9 +193,16 @@ class ClothSim:
         steps = max(1, int(np.ceil(np.linalg.norm(target - start) / (speed * self.model.opt.timestep))))
         for k in range(1, steps + 1):
             self.data.mocap_pos[self._mocap] = start + (target - start) * (k / steps)
-            mujoco.mj_step(self.model, self.data)
+            self._step()
         self._check_finite()
         return steps
+
+    def _step(self) -> None:
+        """One physics step; MuJoCo running out of constraint memory (a contact burst) counts as diverging."""
+        try:
+            mujoco.mj_step(self.model, self.data)
+        except mujoco.FatalError as err:
+            raise SimulationDiverged(f"MuJoCo stopped: {err}") from err
 
     def settle(self, max_time: float) -> int:
         """Step until the cloth is still (max |qvel| below the threshold for a few steps) or `max_time`."""
@@ -203,7 +210,7 @@ class ClothSim:
         still = 0
         steps = int(round(max_time / self.model.opt.timestep))
         for k in range(1, steps + 1):
-            mujoco.mj_step(self.model, self.data)
+            self._step()
             if not c.early_settle_exit:
                 continue
             still = still + 1 if np.abs(self.data.qvel).max() < c.settle_velocity else 0

@@ -93,13 +93,15 @@ def test_training_reads_siblings_and_refuses_swapped_layouts(dataset, sibling_da
         parse_train_flags([f"--dataset.root={dataset}", "--sibling_groups=0"])
 
 
-def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset):
+@pytest.mark.parametrize("kind", ["pairwise", "listwise"])
+def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset, kind):
     """A few updates on the ranking loss alone order one batch's candidates as the simulator does."""
     torch.manual_seed(0)
     policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", action_local=True, **TINY,
                                                          observation_scale=0, kl_scale=0, reward_scale=0,
                                                          prior_reward_scale=0, overshooting_kl_scale=0,
-                                                         ranking_scale=1, augment=False)).train()
+                                                         ranking_scale=1, ranking_loss=kind,
+                                                         augment=False)).train()
     cache = build_cache(sibling_dataset, progress=False)
     batch = {**cache_batch(cache, 2, 2, np.random.default_rng(0), ("rgb",)),
              **sibling_batch(cache, 4, np.random.default_rng(1), ("rgb",))}

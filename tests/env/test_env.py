@@ -187,6 +187,28 @@ def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(monk
         env.close()
 
 
+def test_a_mujoco_fatal_error_counts_as_diverging_and_the_action_is_rerun(monkeypatch):
+    """MuJoCo running out of constraint memory (seen once on a contact burst at the fast settings) raises
+    mujoco.FatalError from mj_step: the action is re-run at the safe settings instead of killing the run."""
+    import mujoco
+
+    env = ClothFlattenEnv(ClothConfig.fast())
+    env.reset(seed=6)
+    real_step, calls = mujoco.mj_step, []
+
+    def overflow_once_when_fast(model, data):
+        if model.opt.timestep == env.config.timestep and not calls:
+            calls.append(1)
+            raise mujoco.FatalError("mj_stackAlloc: out of memory, stack overflow")
+        return real_step(model, data)
+
+    monkeypatch.setattr(mujoco, "mj_step", overflow_once_when_fast)
+    reruns = env.sim.safe_reruns
+    _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.3, 0.2]))
+    assert calls and info["sim_safe_rerun"] and not info["sim_unstable"] and env.sim.safe_reruns == reruns + 1
+    env.close()
+
+
 def test_the_default_physics_is_the_safe_one_and_fast_is_a_preset():
     default, fast = ClothConfig(), ClothConfig.fast()
     assert default.safe() == default == ClothConfig.for_physics("safe")

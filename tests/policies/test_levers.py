@@ -8,6 +8,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.eval.evaluate import evaluate
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
+from clothflat.policies.planet_clothpick.world_model import ranking_loss
 
 TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
             iterations=6, overshooting_warmup=1)
@@ -138,6 +139,7 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"head": "nc", "ranking_scale": -1.0}, "ranking_scale=-1.0"),
     ({"head": "nc", "ranking_scale": float("inf")}, "ranking_scale=inf"),
     ({"ranking_scale": 1.0}, "head='reward'"),
+    ({"head": "nc", "ranking_loss": "softmax"}, "ranking_loss='softmax'"),
     ({"head": "nc", "planner_objective": "coverage"}, "planner_objective='coverage'"),
     ({"planner_objective": "gain"}, "head='reward'"),
     ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
@@ -210,3 +212,17 @@ def test_gain_objective_scores_the_expected_nc_gain_without_the_large_action_pen
         scores[objective] = policy.scorer(policy.posterior(encoded), encoded)(actions)
     assert torch.allclose(scores["gain"], torch.tensor([0.2, 0.2]), atol=1e-6)
     assert torch.allclose(scores["paper"], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty
+
+
+def test_listwise_ranking_weighs_the_top_of_a_group_and_pairwise_does_not():
+    true = torch.tensor([[0.9, 0.8, 0.3, 0.2]])
+    top_swapped = torch.tensor([[0.8, 0.9, 0.3, 0.2]])
+    bottom_swapped = torch.tensor([[0.9, 0.8, 0.2, 0.3]])
+    for kind in ("pairwise", "listwise"):
+        assert float(ranking_loss(true, true, kind)) < float(ranking_loss(top_swapped, true, kind))
+    pair_top, pair_bottom = (float(ranking_loss(p, true, "pairwise")) for p in (top_swapped, bottom_swapped))
+    list_top, list_bottom = (float(ranking_loss(p, true, "listwise")) for p in (top_swapped, bottom_swapped))
+    assert pair_top == pytest.approx(pair_bottom)  # every ordered pair counts the same
+    assert list_top > list_bottom + 1.0  # a wrong favourite costs far more than a wrong last place
+    ties = torch.full((2, 3), 0.5)
+    assert float(ranking_loss(ties, ties, "pairwise")) == 0.0  # no pair differs by more than RANK_MIN_GAP

@@ -9,7 +9,7 @@ from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 from clothflat.policies.config_base import IMAGE_KEY, WindowPolicyConfig
-from clothflat.policies.planet_clothpick.world_model import expand_keys
+from clothflat.policies.planet_clothpick.world_model import RANKING_LOSSES, expand_keys
 
 __all__ = ["IMAGE_KEY", "PlaNetClothPickConfig"]
 
@@ -35,7 +35,9 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     `overshooting_distance` steps, its scale ramped in over `overshooting_warmup` updates; prior reward
     learning puts the reward loss on prior states too. Sibling groups (a training batch's `siblings.*`
     keys, `clothflat train --siblings_root`) add the head loss on each candidate's prior, weighted like
-    the prior reward, and a pairwise ranking loss over candidates weighted by `ranking_scale` (head nc).
+    the prior reward, and a ranking loss over candidates weighted by `ranking_scale` (head nc):
+    `ranking_loss` "pairwise" (logistic on every ordered pair) or "listwise" (cross-entropy between the
+    softmax of predicted and of true NC over a group, which weighs the best candidates most).
     Training: `sequence_length` frames per window; augmentation by random 90° rotations and vertical
     flips (images and actions together), `bit_depth` quantisation of RGB and `observation_noise`.
     Acting: `belief` "filter" carries the belief across steps (the default: it flattened better on CPU),
@@ -88,6 +90,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     overshooting_warmup: int = 1000
     prior_reward_scale: float = 0.1
     ranking_scale: float = 0.0
+    ranking_loss: str = "pairwise"
     pick_map_scale: float = 0.0
     # Training
     sequence_length: int = 50
@@ -150,6 +153,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if self.ranking_scale > 0 and self.head != "nc":
             raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale} ranks predicted NC: it needs "
                              f"head='nc', got head={self.head!r}")
+        if self.ranking_loss not in RANKING_LOSSES:
+            raise ValueError(f"planet_clothpick ranking_loss={self.ranking_loss!r}: choose one of {RANKING_LOSSES}")
         if not (isinstance(self.pick_map_scale, (int, float)) and math.isfinite(self.pick_map_scale)
                 and self.pick_map_scale >= 0):
             raise ValueError(f"planet_clothpick pick_map_scale={self.pick_map_scale!r} must be a finite number >= 0")

@@ -18,6 +18,7 @@ TABLE_DEPTH = 1.0  # metres from the camera
 DEPTH_SCALE = 0.1  # metres of cloth height mapped to one unit
 RANK_MIN_GAP = 0.005  # sibling pairs whose true NC differs by less are not ranked (ties, both mis-picks)
 RANK_TEMPERATURE = 0.02  # NC difference over which the ranking loss's logistic goes from 0.27 to 0.73
+RANKING_LOSSES = ("pairwise", "listwise")
 
 
 def expand_keys(spec: str) -> tuple[str, ...]:
@@ -198,14 +199,15 @@ class WorldModel(nn.Module):
         return terms, post
 
     def sibling_loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, next_nc: torch.Tensor,
-                     mispick: torch.Tensor) -> dict[str, torch.Tensor]:
+                     mispick: torch.Tensor, kind: str = "pairwise") -> dict[str, torch.Tensor]:
         """Head and ranking losses on sibling groups, scored as the planner scores candidates: the root's
         posterior mean from a zero belief, then the prior mean after each candidate (no sampling).
 
         images: model-scale (G, 1, C, H, W) root observations per key; actions (G, K, 4) candidates taken
         at the root; next_nc, mispick (G, K) their outcomes. `sibling_nc` is the head loss on the priors;
-        `ranking` the pairwise logistic loss on predicted NC over the pairs whose true NC differs by more
-        than RANK_MIN_GAP, with temperature RANK_TEMPERATURE."""
+        `ranking` is, with `kind` "pairwise", the logistic loss on predicted NC over the pairs whose
+        true NC differs by more than RANK_MIN_GAP, or with "listwise" the cross-entropy from the softmax of
+        the true NC to the softmax of the predicted NC over each group; both at temperature RANK_TEMPERATURE."""
         groups, k = actions.shape[:2]
         encoded = self.encode(images)
         t = self.transition
@@ -217,11 +219,7 @@ class WorldModel(nn.Module):
         every = torch.ones(groups * k, dtype=torch.bool, device=actions.device)
         head = self._head_loss(prior, next_nc.new_zeros(groups * k), next_nc.flatten(), mispick.flatten(), every)
         predicted = self.predict_head(prior)[:, 0].float().view(groups, k)
-        gap = next_nc[:, :, None] - next_nc[:, None, :]  # (G, K, K): i better than j where > 0
-        margin = predicted[:, :, None] - predicted[:, None, :]
-        pairs = gap > RANK_MIN_GAP
-        ranking = F.softplus(-margin[pairs] / RANK_TEMPERATURE).mean() if bool(pairs.any()) else margin.new_zeros(())
-        return {"sibling_nc": head, "ranking": ranking}
+        return {"sibling_nc": head, "ranking": ranking_loss(predicted, next_nc.float(), kind)}
 
     def _head_loss(self, state: RSSMState, reward, next_nc, mispick, mask) -> torch.Tensor:
         out = self.predict_head(state)
@@ -256,3 +254,14 @@ def _slice(state: RSSMState, start: int, flat: bool = False) -> RSSMState:
     """Time steps start.. of (B, T, ...) states, optionally flattened to (B * T', ...)."""
     parts = [getattr(state, f)[:, start:] for f in ("h", "z", "mean", "std")]
     return RSSMState(*(p.flatten(0, 1) for p in parts)) if flat else RSSMState(*parts)
+
+
+def ranking_loss(predicted: torch.Tensor, true: torch.Tensor, kind: str = "pairwise") -> torch.Tensor:
+    """Ranking loss of predicted against true NC over (G, K) sibling groups (see `sibling_loss`)."""
+    if kind == "listwise":
+        target = F.softmax(true / RANK_TEMPERATURE, dim=-1)
+        return -(target * F.log_softmax(predicted / RANK_TEMPERATURE, dim=-1)).sum(-1).mean()
+    gap = true[:, :, None] - true[:, None, :]  # (G, K, K): i better than j where > 0
+    margin = predicted[:, :, None] - predicted[:, None, :]
+    pairs = gap > RANK_MIN_GAP
+    return F.softplus(-margin[pairs] / RANK_TEMPERATURE).mean() if bool(pairs.any()) else margin.new_zeros(())
