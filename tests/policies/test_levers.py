@@ -6,8 +6,10 @@ import torch
 
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.eval.evaluate import evaluate
+from clothflat.planning import on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import edge_band
 from clothflat.policies.planet_clothpick.world_model import ranking_loss
 
 TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
@@ -109,7 +111,6 @@ def test_pick_map_cells_are_the_map_read_at_their_centres(env):
 
 
 def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
-    from clothflat.planning import on_mask
 
     policy = _policy(pick_map_scale=1.0, pick_seed_std=0.05, iterations=1).eval()
     obs, _ = env.reset(seed=3)
@@ -145,6 +146,8 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
     ({"pick_map_scale": 1.0, "pick_seed_std": 0.0}, "pick_seed_std=0.0"),
     ({"views": 3}, "views=3"),
+    ({"pick_edge": -1}, "pick_edge=-1"),
+    ({"pick_edge": 2, "mask_source": "none"}, "pick_edge=2"),
     ({"views": True}, "views=True"),
     ({"view_pessimism": -1.0}, "view_pessimism=-1.0"),
     ({"view_pessimism": float("nan")}, "view_pessimism=nan"),
@@ -226,3 +229,31 @@ def test_listwise_ranking_weighs_the_top_of_a_group_and_pairwise_does_not():
     assert list_top > list_bottom + 1.0  # a wrong favourite costs far more than a wrong last place
     ties = torch.full((2, 3), 0.5)
     assert float(ranking_loss(ties, ties, "pairwise")) == 0.0  # no pair differs by more than RANK_MIN_GAP
+
+
+def test_edge_band_keeps_the_masks_outline_and_drops_its_interior():
+    mask = torch.zeros(16, 16, dtype=torch.bool)
+    mask[2:12, 0:10] = True  # a 10 x 10 square touching the view's left border
+    band = edge_band(mask, 2)
+    assert bool((band & ~mask).sum() == 0)  # inside the mask only
+    assert bool(band[2, 5]) and bool(band[11, 5]) and bool(band[6, 9]) and bool(band[6, 0])  # edges, view border too
+    assert not bool(band[6, 4]) and not bool(band[5, 3])  # three or more pixels inside stays out
+    assert int(band.sum()) == 100 - 6 * 6  # the 10 x 10 square less its 6 x 6 core
+    tiny = torch.zeros(16, 16, dtype=torch.bool)
+    tiny[5, 5] = True
+    assert torch.equal(edge_band(tiny, 3), tiny)
+    assert torch.equal(edge_band(torch.ones(4, 4, dtype=torch.bool), 1),
+                       torch.ones(4, 4, dtype=torch.bool) & ~torch.nn.functional.pad(torch.ones(2, 2), (1,) * 4).bool())
+
+
+def test_pick_edge_plans_picks_on_the_outline(env):
+    obs, _ = env.reset(seed=3)
+    batch = observation_to_lerobot(obs)
+    mask = torch.from_numpy(obs["mask"])
+    band = edge_band(mask, 2)
+    assert 0 < int(band.sum()) < int(mask.sum())
+    policy = _policy(pick_edge=2).eval()
+    policy.reset()
+    policy.select_action(batch)
+    samples, _ = policy.last_plan_trace[0]
+    assert bool(on_mask(samples[:, 0, :2], band).all())

@@ -45,7 +45,9 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     `iterations`, `elite_fraction`, `horizon`, `planner_returns` ("mean" or "best"), `planner_stop_std`
     (stop once the sampling distribution has collapsed below this std or the elites' scores tie; 0 runs
     every iteration); `mask_source` "env" (ClothMaskPick-MPC with the observed mask), "model" (the
-    decoded mask, "-fm"), or "none" (plain MPC-CEM); `planner_dtype` fp32 or bf16 (autocast);
+    decoded mask, "-fm"), or "none" (plain MPC-CEM); `pick_edge` k > 0 narrows the picks to the mask's
+    pixels within k pixels of its outline (the cloth's edges and corners; the whole mask where that band
+    is empty; 0 is the paper's whole mask); `planner_dtype` fp32 or bf16 (autocast);
     `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
     with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
     penalty that forbids moves the oracle makes).
@@ -109,6 +111,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     planner_returns: str = "mean"
     planner_stop_std: float = 1e-3
     mask_source: str = "env"
+    pick_edge: int = 0
     planner_dtype: str = "fp32"
     planner_objective: str = "paper"
     stop_gain: float | None = None
@@ -158,7 +161,10 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if not (isinstance(self.pick_map_scale, (int, float)) and math.isfinite(self.pick_map_scale)
                 and self.pick_map_scale >= 0):
             raise ValueError(f"planet_clothpick pick_map_scale={self.pick_map_scale!r} must be a finite number >= 0")
-        self.check_fields(positive=("pick_seed_std",))
+        self.check_fields(integers={"pick_edge": 0}, positive=("pick_seed_std",))
+        if self.pick_edge and self.mask_source == "none":
+            raise ValueError(f"planet_clothpick pick_edge={self.pick_edge} narrows the mask: it needs a "
+                             f"mask_source, got mask_source='none'")
         if self.views not in (1, 2, 4, 8) or isinstance(self.views, bool):
             raise ValueError(f"planet_clothpick views={self.views!r}: choose one of (1, 2, 4, 8)")
         if not (isinstance(self.view_pessimism, (int, float)) and math.isfinite(self.view_pessimism)

@@ -43,6 +43,15 @@ def observed_mask(batch: dict[str, Tensor]) -> Tensor | None:
     return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
 
 
+def edge_band(mask: Tensor, width: int) -> Tensor:
+    """The pixels of `mask` (H, W) bool within `width` pixels (Chebyshev) of a pixel off it, the view's
+    outside counting as off; the whole mask where that band is empty."""
+    off = F.pad((~mask).float()[None, None], (width,) * 4, value=1.0)
+    near_off = F.max_pool2d(off, 2 * width + 1, stride=1)[0, 0] > 0
+    band = mask & near_off
+    return band if bool(band.any()) else mask
+
+
 def no_op_action(mask: Tensor | None, device) -> Tensor:
     """A pick-and-place (1, 4) that moves nothing: pick and place at the image corner farthest from the
     cloth mask (the top-left corner when there is no mask)."""
@@ -338,6 +347,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         if source == "none":
             return None
         if source == "env":
-            return observed_mask(batch)
-        decoded = self.model.decoders["mask"](state.features())
-        return decoded[0, 0] > 0.0  # model scale: mask - 0.5
+            mask = observed_mask(batch)
+        else:
+            mask = self.model.decoders["mask"](state.features())[0, 0] > 0.0  # model scale: mask - 0.5
+        return edge_band(mask, self.config.pick_edge) if mask is not None and self.config.pick_edge else mask
