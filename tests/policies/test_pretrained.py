@@ -47,8 +47,8 @@ def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
     flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.99))
     crumpled = np.flatnonzero(bank.tier == 4)[:6]
     assert len(flat) >= 5
-    # measured (clothflat 0.3.0 acting settings: stop whenever the predicted NC is at least 0.9): it stops at
-    # once on all 9 eval states at NC >= 0.99; with the gain test (stop_gain 0.005) and 25 elites only on 3
+    # measured (stop whenever the predicted NC is at least 0.9; 4 views in clothflat 0.3.0, 8 in 0.3.1): it
+    # stops at once on all 9 eval states at NC >= 0.99; with the gain test (stop_gain 0.005) and 25 elites on 3
     assert np.mean(_first_step_stops(policy, env, bank, flat)) >= 0.5
     assert not any(_first_step_stops(policy, env, bank, crumpled))
 
