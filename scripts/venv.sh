@@ -28,10 +28,14 @@ if [ ! -x "$venv/bin/python" ]; then
   "$(find_python)" -m venv "$venv"
   "$venv/bin/python" -m pip install -q --upgrade pip
 fi
+# The wheels carried to the GPU machine (scripts/device_wheels.txt, `carry` lines) pin their versions here
+# too, so that a new release of a transitive dependency cannot make the two environments drift apart.
+constraints="$venv/.clothflat-constraints.txt"
+awk '$1 == "carry" {print $2}' "$root/scripts/device_wheels.txt" > "$constraints"
 stamp="$venv/.clothflat-installed"
-want="$(sha256sum "$root/pyproject.toml" | cut -c1-16)"
+want="$(cat "$root/pyproject.toml" "$constraints" | sha256sum | cut -c1-16)"
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-  "$venv/bin/python" -m pip install -q -e "$root[test]"
+  "$venv/bin/python" -m pip install -q -e "$root[test]" -c "$constraints"
   echo "$want" > "$stamp"
 fi
 export PATH="$venv/bin:$PATH"
