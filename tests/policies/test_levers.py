@@ -8,8 +8,8 @@ from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.eval.evaluate import evaluate
 from clothflat.planning import on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
-from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import edge_band
+from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
 from clothflat.policies.planet_clothpick.world_model import ranking_loss
 
 TINY = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
@@ -111,7 +111,6 @@ def test_pick_map_cells_are_the_map_read_at_their_centres(env):
 
 
 def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
-
     policy = _policy(pick_map_scale=1.0, pick_seed_std=0.05, iterations=1).eval()
     obs, _ = env.reset(seed=3)
     batch = observation_to_lerobot(obs)

@@ -219,7 +219,7 @@ class WorldModel(nn.Module):
         every = torch.ones(groups * k, dtype=torch.bool, device=actions.device)
         head = self._head_loss(prior, next_nc.new_zeros(groups * k), next_nc.flatten(), mispick.flatten(), every)
         predicted = self.predict_head(prior)[:, 0].float().view(groups, k)
-        return {"sibling_nc": head, "ranking": ranking_loss(predicted, next_nc.float(), kind)}
+        return {"sibling_nc": head, "ranking": ranking_loss(predicted, next_nc, kind)}
 
     def _head_loss(self, state: RSSMState, reward, next_nc, mispick, mask) -> torch.Tensor:
         out = self.predict_head(state)
