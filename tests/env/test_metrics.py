@@ -4,6 +4,7 @@ import pytest
 from clothflat.env.coverage import (
     corners_visible,
     is_success,
+    mask_nc_scale,
     normalised_coverage,
     normalised_improvement,
     rasterise,
@@ -59,3 +60,14 @@ def test_corner_under_another_layer_is_not_visible():
     visible = corners_visible(verts, tris, np.array([4, 5, 0]), view_half_extent=0.27)
     assert visible.tolist() == [False, False, True]  # 4 covered, 5 outside the view, 0 on top
     assert is_success(0.995, np.array([True, True])) and not is_success(0.995, np.array([True, False]))
+
+
+def test_mask_nc_scale_is_the_median_pixels_per_nc_near_flat():
+    nc = np.array([0.3, 0.92, 0.95, 1.0])
+    pixels = np.array([600.0, 0.92 * 1300, 0.95 * 1350, 1330.0])
+    assert mask_nc_scale(pixels, nc) == pytest.approx(1330.0)  # the crumpled state (2000 px / NC) is left out
+    assert mask_nc_scale(pixels, nc, min_nc=0.0) == pytest.approx((1330 + 1350) / 2)
+    with pytest.raises(ValueError, match="min_nc=0.99"):
+        mask_nc_scale(pixels[:3], nc[:3], min_nc=0.99)
+    with pytest.raises(ValueError, match="same shape"):
+        mask_nc_scale(pixels, nc[:2])

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.env import load_states
 from clothflat.eval.evaluate import evaluate
 from clothflat.planning import on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
@@ -136,6 +137,10 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"head": "nc", "stop_gain": 3.0}, "stop_gain=3.0"),
     ({"stop_gain": 0.01}, "head='reward'"),
     ({"stop_nc": 1.5}, "stop_nc=1.5"),
+    ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": 0.0}, "stop_mask_scale=0.0"),
+    ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": float("nan")}, "stop_mask_scale=nan"),
+    ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": True}, "stop_mask_scale=True"),
+    ({"head": "nc", "stop_mask_scale": 1340.0}, "set stop_gain too"),
     ({"head": "nc", "ranking_scale": -1.0}, "ranking_scale=-1.0"),
     ({"head": "nc", "ranking_scale": float("inf")}, "ranking_scale=inf"),
     ({"ranking_scale": 1.0}, "head='reward'"),
@@ -180,6 +185,30 @@ def test_stop_rule_stops_on_flat_cloth_only(env):
     off = _head_says(_policy(head="nc").eval(), 0.99)
     off.select_action(batch)
     assert not off.stopped  # the rule is off by default
+
+
+def test_stop_rule_reads_the_mask_where_the_head_underrates_flat_cloth(env):
+    bank = load_states("eval")
+    flat = int(np.flatnonzero(bank.initial_nc >= 0.99)[0])
+    obs, _ = env.reset(options={"state": bank[flat]})
+    pixels = int(obs["mask"].sum())
+    batch = observation_to_lerobot(obs)
+    # the head says 0.5 everywhere: only the mask (pixels / scale) can say that the cloth is flat
+    head_only = _head_says(_policy(head="nc", stop_gain=1.0, stop_nc=0.9).eval(), 0.5)
+    head_only.select_action(batch)
+    assert not head_only.stopped
+    for scale, stops in ((pixels / 0.95, True), (pixels / 0.85, False)):
+        policy = _head_says(_policy(head="nc", stop_gain=1.0, stop_nc=0.9, stop_mask_scale=scale).eval(), 0.5)
+        policy.select_action(batch)
+        assert policy.stopped == stops, (scale, pixels)
+    crumpled, _ = env.reset(seed=4)  # a crumpled cloth's mask is far below 0.9 of the scale: keep working
+    assert crumpled["mask"].sum() / 1340 < 0.8
+    policy = _head_says(_policy(head="nc", stop_gain=1.0, stop_nc=0.9, stop_mask_scale=1340.0).eval(), 0.5)
+    policy.select_action(observation_to_lerobot(crumpled))
+    assert not policy.stopped
+    no_mask = {k: v for k, v in batch.items() if not k.endswith(".mask")}
+    with pytest.raises(ValueError, match="stop_mask_scale=1340.0 reads the cloth mask"):
+        policy.select_action(no_mask)
 
 
 def test_a_stop_ends_the_episode_and_is_no_mispick(tmp_path):

@@ -8,6 +8,7 @@ import pytest
 from clothflat.cli import main
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import load_states
+from clothflat.env.coverage import mask_nc_scale
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
 from clothflat.policies.pretrained import SHIPPED_DIR, resolve_pretrained, shipped_models
 
@@ -44,15 +45,29 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
 def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
     bank = load_states("eval")
-    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.99))
+    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92))
     crumpled = np.flatnonzero(bank.tier == 4)[:6]
-    assert len(flat) >= 5
-    # measured (stop whenever the predicted NC is at least 0.9; 4 views in clothflat 0.3.0, 8 in 0.3.1): it
-    # stops at once on all 9 eval states at NC >= 0.99; with the gain test (stop_gain 0.005) and 25 elites on 3
-    assert np.mean(_first_step_stops(policy, env, bank, flat)) >= 0.5
+    assert len(flat) >= 15
+    # with the head's prediction alone (clothflat 0.3.1) it acted on 7 of these nearly flat states; reading the
+    # mask too (stop_mask_scale, 0.3.2) it leaves every one alone
+    assert all(_first_step_stops(policy, env, bank, flat))
     assert not any(_first_step_stops(policy, env, bank, crumpled))
 
 
 def test_card_config_is_valid_json_with_the_acting_settings():
     config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
     assert config["type"] == "planet_clothpick" and 0 <= config["stop_nc"] <= 1
+
+
+def test_shipped_mask_scale_is_what_the_env_shows_near_flat(env):
+    # the stop rule's mask NC (pixels / stop_mask_scale) must match this env's camera: re-measure the scale
+    # on 40 near-flat dev states (scripts/mask_nc_scale.py measures all 900)
+    config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
+    bank = load_states("dev")
+    pixels, nc = [], []
+    for i in np.flatnonzero(bank.initial_nc >= config["stop_nc"])[:40]:
+        obs, info = env.reset(options={"state": bank[int(i)]})
+        pixels.append(obs["mask"].sum())
+        nc.append(info["nc"])
+    assert mask_nc_scale(np.array(pixels), np.array(nc), config["stop_nc"]) == pytest.approx(
+        config["stop_mask_scale"], rel=0.01)

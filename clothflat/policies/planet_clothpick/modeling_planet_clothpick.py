@@ -43,6 +43,12 @@ def observed_mask(batch: dict[str, Tensor]) -> Tensor | None:
     return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
 
 
+def mask_nc(mask: Tensor, scale: float) -> float:
+    """The NC read off a cloth mask (H, W) bool: its pixel count over `scale`, the mask pixels per unit of
+    NC of nearly flat cloth (`scripts/mask_nc_scale.py` measures it)."""
+    return float(mask.sum()) / scale
+
+
 def edge_band(mask: Tensor, width: int) -> Tensor:
     """The pixels of `mask` (H, W) bool within `width` pixels (Chebyshev) of a pixel off it, the view's
     outside counting as off; the whole mask where that band is empty."""
@@ -223,9 +229,10 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             plan = cem_plan(self.view_scorer(state, encoded), cem, mask, self._planner_rng, device,
                             self.last_plan_trace, later, self.seeded_start(encoded.row(0), mask))
         action = plan[:1].float()
-        self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action)
+        seen = observed_mask(batch)
+        self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action, seen)
         if self.stopped:
-            action = no_op_action(observed_mask(batch), device)
+            action = no_op_action(seen, device)
         self._belief = state
         self._last_input = self.model.action_input(self.in_views(action), encoded).flatten(0, 1)
         return action
@@ -270,13 +277,20 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             h, _ = t.initial(embed.shape[0], embed.device)
         return t.posterior(h, embed, sample=False)
 
-    def should_stop(self, state: RSSMState, encoded: Encoded, action: Tensor) -> bool:
-        """The stop rule: the predicted NC of the current state is at least `stop_nc` and the planned
-        action's expected gain, (1 - P(mis-pick)) (NC' - NC now), is below `stop_gain` (both the mean over
-        the views of `state` and `encoded`, one per batch row)."""
+    def should_stop(self, state: RSSMState, encoded: Encoded, action: Tensor, mask: Tensor | None = None) -> bool:
+        """The stop rule: the current NC is at least `stop_nc` and the planned action's expected gain,
+        (1 - P(mis-pick)) (NC' - NC now), is below `stop_gain` (both the mean over the views of `state` and
+        `encoded`, one per batch row). The current NC is the head's prediction or, with `stop_mask_scale`,
+        the larger of that and the NC read off the observed cloth `mask` (H, W)."""
         c = self.config
         nc_now = self.model.head(state.features())[:, 0].float()  # (views,)
-        if float(nc_now.mean()) < c.stop_nc:
+        estimate = float(nc_now.mean())
+        if c.stop_mask_scale is not None:
+            if mask is None:
+                raise ValueError(f"planet_clothpick stop_mask_scale={c.stop_mask_scale} reads the cloth mask: the "
+                                 f"observation has no {IMAGE_KEY.format('mask')}")
+            estimate = max(estimate, mask_nc(mask, c.stop_mask_scale))
+        if estimate < c.stop_nc:
             return False
         gains = expected_gain(nc_now[:, None], self.view_heads(state, encoded, action[:, None].float()))
         return float(gains.mean()) < c.stop_gain
