@@ -17,10 +17,10 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
-from tqdm import tqdm  # noqa: E402
 
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.env.coverage import mask_nc_scale  # noqa: E402
+from clothflat.env.states import mask_readings  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
 BANDS = ((0.0, 0.5), (0.5, 0.8), (0.8, 0.9), (0.9, 0.95), (0.95, 1.01))
@@ -33,10 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     bank = load_states(args.states)
     env = ClothFlattenEnv()
-    pixels, nc = np.zeros(len(bank)), np.zeros(len(bank))
-    for i in tqdm(range(len(bank)), desc="states", unit="state"):
-        obs, info = env.reset(options={"state": bank[i]})
-        pixels[i], nc[i] = obs["mask"].sum(), info["nc"]
+    pixels, nc = mask_readings(env, bank, range(len(bank)), progress=True)
     env.close()
     scale = mask_nc_scale(pixels, nc, args.min_nc)
     rows = []

@@ -12,11 +12,15 @@ and the result tables of the given evaluation results (one section per bank).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import subprocess
 from pathlib import Path
 
+from lerobot.configs.policies import PreTrainedConfig
+
+import clothflat.policies  # noqa: F401  (registers clothflat's policy types)
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.eval.report import load_results, markdown_table
@@ -51,16 +55,17 @@ def main() -> None:
     args = parser.parse_args()
     source = Path(args.checkpoint)
     source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
+    config = json.loads((source / "config.json").read_text())
+    fields = {f.name for f in dataclasses.fields(PreTrainedConfig.get_choice_class(config["type"]))}
+    for item in args.planner:  # a field added since the checkpoint was trained (e.g. views) is fine
+        key, _, raw = item.partition("=")
+        if key not in fields:
+            raise SystemExit(f"--planner {item!r}: {key!r} is no field of {config['type']}'s config")
+        config[key] = json.loads(raw)
     out = SHIPPED_DIR / args.name
     if out.exists():
         shutil.rmtree(out)
     shutil.copytree(source, out, ignore=shutil.ignore_patterns("train_config.json"))
-    config = json.loads((out / "config.json").read_text())
-    for item in args.planner:
-        key, _, raw = item.partition("=")
-        if key not in config:
-            raise SystemExit(f"--planner {item!r}: {key!r} is no field of the checkpoint's config")
-        config[key] = json.loads(raw)
     (out / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     train_config = json.loads((source / "train_config.json").read_text())
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()

@@ -97,6 +97,12 @@ def is_success(nc: float, visible: np.ndarray) -> bool:
     return bool(np.all(visible) and nc >= SUCCESS_NC)
 
 
+def mask_nc(mask, scale: float) -> float:
+    """The NC read off a cloth mask (H, W) bool, array or tensor: its pixel count over `scale`, the mask
+    pixels per unit of NC of nearly flat cloth (`mask_nc_scale`)."""
+    return float(mask.sum()) / scale
+
+
 def mask_nc_scale(mask_pixels: np.ndarray, nc: np.ndarray, min_nc: float = 0.9) -> float:
     """The cloth mask's pixels per unit of NC near flat: the median of pixels / NC over the states (arrays
     of equal length) whose NC is at least `min_nc`; a crumpled cloth's mask also counts its folds' outline,
@@ -104,7 +110,7 @@ def mask_nc_scale(mask_pixels: np.ndarray, nc: np.ndarray, min_nc: float = 0.9) 
     mask_pixels, nc = np.asarray(mask_pixels, dtype=np.float64), np.asarray(nc, dtype=np.float64)
     if mask_pixels.shape != nc.shape:
         raise ValueError(f"mask_pixels {mask_pixels.shape} and nc {nc.shape} must have the same shape")
-    near_flat = nc >= min_nc
+    near_flat = (nc >= min_nc) & (nc > 0)
     if not near_flat.any():
         raise ValueError(f"no state has NC >= min_nc={min_nc} (highest {nc.max(initial=0.0):.3f})")
     return float(np.median(mask_pixels[near_flat] / nc[near_flat]))

@@ -186,3 +186,14 @@ def load_states(name: str = "eval") -> StateBank:
     if path and split in ("eval", "dev", "all"):
         return StateBank.load(path).split(split)
     return StateBank.load(name)
+
+
+def mask_readings(env, bank: StateBank, indices, progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The observed cloth mask's pixel count and the true NC (two arrays) of the bank states `indices`,
+    each restored in `env` (a ClothFlattenEnv)."""
+    indices = [int(i) for i in indices]
+    pixels, nc = np.zeros(len(indices)), np.zeros(len(indices))
+    for k, i in enumerate(tqdm(indices, desc="states", unit="state", disable=not progress)):
+        obs, info = env.reset(options={"state": bank[i]})
+        pixels[k], nc[k] = obs["mask"].sum(), info["nc"]
+    return pixels, nc

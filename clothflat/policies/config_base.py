@@ -60,5 +60,5 @@ class WindowPolicyConfig(PreTrainedConfig):
                 raise ValueError(f"{self.type} {name}={value!r} must be in [0, 1]")
         for name in positive:
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{self.type} {name}={value!r} must be a finite number > 0")

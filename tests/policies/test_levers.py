@@ -140,7 +140,6 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": 0.0}, "stop_mask_scale=0.0"),
     ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": float("nan")}, "stop_mask_scale=nan"),
     ({"head": "nc", "stop_gain": 1.0, "stop_mask_scale": True}, "stop_mask_scale=True"),
-    ({"head": "nc", "stop_mask_scale": 1340.0}, "set stop_gain too"),
     ({"head": "nc", "ranking_scale": -1.0}, "ranking_scale=-1.0"),
     ({"head": "nc", "ranking_scale": float("inf")}, "ranking_scale=inf"),
     ({"ranking_scale": 1.0}, "head='reward'"),

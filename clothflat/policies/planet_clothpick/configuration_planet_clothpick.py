@@ -64,7 +64,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
     nothing; `policy.stopped` says so). With `stop_mask_scale` (the observed cloth mask's pixels per unit of
     NC near flat), the NC that the rule compares with `stop_nc` is the larger of the prediction and the
-    mask's pixel count over that scale: nearly flat cloth that the head underrates is left alone too.
+    mask's pixel count over that scale: nearly flat cloth that the head underrates is left alone too (the
+    observed mask is read whatever `mask_source` is; no effect while `stop_gain` is None).
     """
 
     # I/O variant
@@ -176,13 +177,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
             raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         if self.stop_mask_scale is not None:
-            scale = self.stop_mask_scale
-            if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
-                raise ValueError(f"planet_clothpick stop_mask_scale={self.stop_mask_scale!r} must be a finite "
-                                 f"number of mask pixels > 0")
-            if self.stop_gain is None:
-                raise ValueError(f"planet_clothpick stop_mask_scale={self.stop_mask_scale} is part of the stop "
-                                 f"rule: set stop_gain too")
+            self.check_fields(positive=("stop_mask_scale",))
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,
                     "classes": 2, "head_layers": 1}
         self.check_fields(integers=positive)

@@ -11,6 +11,7 @@ from torch import Tensor
 from lerobot.policies.pretrained import PreTrainedPolicy
 
 from clothflat.data.augment import VIEWS, add_noise, quantise, random_symmetry_batch, transform_action, transform_image
+from clothflat.env.coverage import mask_nc
 from clothflat.env.rewards import PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
@@ -41,12 +42,6 @@ def observed_mask(batch: dict[str, Tensor]) -> Tensor | None:
     if IMAGE_KEY.format("mask") not in batch:
         return None
     return batch_images(batch, ("mask",))["mask"][0, 0, 0] > 0.5
-
-
-def mask_nc(mask: Tensor, scale: float) -> float:
-    """The NC read off a cloth mask (H, W) bool: its pixel count over `scale`, the mask pixels per unit of
-    NC of nearly flat cloth (`scripts/mask_nc_scale.py` measures it)."""
-    return float(mask.sum()) / scale
 
 
 def edge_band(mask: Tensor, width: int) -> Tensor:
@@ -215,9 +210,13 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = self.config
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
+        seen = observed_mask(batch)
+        if seen is None and c.stop_gain is not None and c.stop_mask_scale is not None:
+            raise ValueError(f"planet_clothpick stop_mask_scale={c.stop_mask_scale} reads the cloth mask: the "
+                             f"observation has no {IMAGE_KEY.format('mask')}")
         encoded = self.encode_observation(batch, c.views)
         state = self.posterior(encoded, filtered=c.belief == "filter")  # one belief per view
-        mask = self._plan_mask(batch, state.row(0))
+        mask = self._plan_mask(seen, state.row(0))
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
                         mask_pick=mask is not None, stop_std=c.planner_stop_std)
         autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
@@ -229,7 +228,6 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             plan = cem_plan(self.view_scorer(state, encoded), cem, mask, self._planner_rng, device,
                             self.last_plan_trace, later, self.seeded_start(encoded.row(0), mask))
         action = plan[:1].float()
-        seen = observed_mask(batch)
         self.stopped = c.stop_gain is not None and self.should_stop(state, encoded, action, seen)
         if self.stopped:
             action = no_op_action(seen, device)
@@ -285,10 +283,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         c = self.config
         nc_now = self.model.head(state.features())[:, 0].float()  # (views,)
         estimate = float(nc_now.mean())
-        if c.stop_mask_scale is not None:
-            if mask is None:
-                raise ValueError(f"planet_clothpick stop_mask_scale={c.stop_mask_scale} reads the cloth mask: the "
-                                 f"observation has no {IMAGE_KEY.format('mask')}")
+        if c.stop_mask_scale is not None and mask is not None:
             estimate = max(estimate, mask_nc(mask, c.stop_mask_scale))
         if estimate < c.stop_nc:
             return False
@@ -356,12 +351,13 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
         return masks
 
-    def _plan_mask(self, batch: dict[str, Tensor], state: RSSMState) -> Tensor | None:
+    def _plan_mask(self, seen: Tensor | None, state: RSSMState) -> Tensor | None:
+        """The mask CEM's picks are restricted to (`mask_source`): `seen`, the observed one, or the model's."""
         source = self.config.mask_source
         if source == "none":
             return None
         if source == "env":
-            mask = observed_mask(batch)
+            mask = seen
         else:
             mask = self.model.decoders["mask"](state.features())[0, 0] > 0.0  # model scale: mask - 0.5
         return edge_band(mask, self.config.pick_edge) if mask is not None and self.config.pick_edge else mask
