@@ -91,18 +91,19 @@ def test_every_projected_vertex_falls_on_the_mask(env):
         assert obs["mask"][rows, cols].all()
 
 
-def test_random_actions_keep_the_simulation_finite(env):
+@pytest.mark.parametrize("actions", [100, pytest.param(500, marks=pytest.mark.slow)])
+def test_random_actions_keep_the_simulation_finite(env, actions):
     env.reset(seed=3)
     rng = np.random.default_rng(0)
     ncs = []
-    for step in range(500):
+    for step in range(actions):
         if step % 20 == 0:
             env.reset(seed=int(rng.integers(1 << 30)))
         obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 4))
         assert np.isfinite(env.sim.vertices()).all() and np.isfinite(obs["depth"]).all() and np.isfinite(reward)
         ncs.append(info["nc"])
     assert 0.0 <= min(ncs) and max(ncs) <= 1.0
-    assert len(set(np.round(ncs, 4))) > 20  # the cloth really moved
+    assert len(set(np.round(ncs, 4))) > 2 * (actions // 20)  # the cloth really moved, not just at each crumple
 
 
 @pytest.mark.parametrize(
