@@ -73,9 +73,10 @@ def test_round_trip_through_to_dict(recipe):
     assert parse_recipe(recipe.to_dict()).content_hash() == recipe.content_hash()
 
 
-def test_the_mix56k_slice_keeps_the_mixtures_proportions():
-    full, slice_ = load_recipe("mix56k"), load_recipe("mix56k-20")
-    assert slice_.episodes * 20 == full.episodes and slice_.test_episodes * 20 == full.test_episodes
+@pytest.mark.parametrize("full_name, slice_name, factor", [("mix56k", "mix56k-20", 20), ("small", "small-half", 2)])
+def test_a_slice_keeps_the_mixtures_proportions(full_name, slice_name, factor):
+    full, slice_ = load_recipe(full_name), load_recipe(slice_name)
+    assert slice_.episodes * factor == full.episodes and slice_.test_episodes * factor == full.test_episodes
 
     def shares(recipe):
         counts = {}

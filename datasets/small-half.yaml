@@ -1,0 +1,28 @@
+# small-half: the first recipe of a ranking run: 1,000 episodes of the paper's mixture (half of small), so that
+# with siblings (about 30 minutes) the data of a run fits 60 minutes of generation on 2 cores.
+name: small-half
+version: 1.0.0
+description: The paper's data mixture at 1,000 episodes of 20 steps (half of small).
+seed: 0
+steps: 20
+storage: image
+image_keys: [rgb, depth, mask]
+shard_episodes: 25
+states: dev
+test_episodes: 10
+groups:
+  - episodes: 893
+    start: crumpled
+    policies:
+      - {policy: random, fraction: 0.1}
+      - {policy: corner, fraction: 0.1}
+      - {policy: [oracle, "fold-*"], fraction: 0.4}
+      - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
+      - {policy: mix, fraction: 0.1}
+  - episodes: 107
+    start: flattened
+    min_nc: 0.85
+    policies:
+      - {policy: oracle, fraction: 0.2}
+      - {policy: noisy-oracle, fraction: 0.2}
+      - {policy: small-drag, fraction: 0.6}
