@@ -46,11 +46,11 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
 def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
     bank = load_states("eval")
-    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
+    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92))
     crumpled = np.flatnonzero(bank.tier == 4)[:6]
-    assert len(flat) == 9
-    # nearly flat, not flat: with the head's prediction alone (clothflat 0.3.1) it acted on 7 of these 9; reading
-    # the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
+    assert len(flat) == 18
+    # 9 of these 18 are nearly flat, not flat (NC < 0.99): with the head's prediction alone (clothflat 0.3.1)
+    # it acted on 7 of those 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
     assert all(_first_step_stops(policy, env, bank, flat))
     assert not any(_first_step_stops(policy, env, bank, crumpled))
 
@@ -62,8 +62,8 @@ def test_card_config_is_valid_json_with_the_acting_settings():
 
 def test_shipped_mask_scale_is_what_the_env_shows_near_flat(env):
     # the stop rule's mask NC (pixels / stop_mask_scale) must match this env's camera: re-measure the scale
-    # on 20 near-flat dev states (scripts/mask_nc_scale.py measures all 900)
+    # on 40 near-flat dev states (scripts/mask_nc_scale.py measures all 900)
     config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
     bank = load_states("dev")
-    pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:20])
+    pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:40])
     assert mask_nc_scale(pixels, nc, 0.9) == pytest.approx(config["stop_mask_scale"], rel=0.01)
