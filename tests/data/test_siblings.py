@@ -131,3 +131,18 @@ def test_sibling_recipes_keep_other_recipes_hashes():
 def test_bad_sibling_fields_are_named(field, value, named):
     with pytest.raises(RecipeError, match=named.replace(".", r"\.")):
         parse_recipe(_sibling_recipe(**{field: value}))
+
+
+def test_the_shipped_recipe_trains_to_the_same_weights_from_the_same_seed(dataset, sibling_dataset, tmp_path):
+    # what the model card's `--steps=N` claim rests on: action-local, listwise siblings, same seed -> same bytes
+    flags = [f"--dataset.root={dataset}", f"--siblings_root={sibling_dataset}", "--policy.device=cpu",
+             "--policy.head=nc", "--policy.action_local=true", "--policy.ranking_scale=10",
+             "--policy.ranking_loss=listwise", "--steps=3", "--batch_size=2", "--sibling_groups=3",
+             *(f"--policy.{k}={v}" for k, v in TINY.items())]
+    runs = {}
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        train(parse_train_flags([*flags, f"--seed={seed}", f"--output_dir={tmp_path / name}"]), progress=False)
+        runs[name] = PlaNetClothPickPolicy.from_pretrained(tmp_path / name / "checkpoints" / "last" / "pretrained_model")
+    a, b, c = (runs[k].state_dict() for k in "abc")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)  # the seed is what fixes them

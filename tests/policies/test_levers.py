@@ -146,6 +146,10 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"head": "nc", "ranking_loss": "softmax"}, "ranking_loss='softmax'"),
     ({"head": "nc", "planner_objective": "coverage"}, "planner_objective='coverage'"),
     ({"planner_objective": "gain"}, "head='reward'"),
+    ({"head": "nc", "planner_objective": "gain", "large_move_cost": -0.1}, "large_move_cost=-0.1"),
+    ({"head": "nc", "planner_objective": "gain", "large_move_cost": float("nan")}, "large_move_cost=nan"),
+    ({"head": "nc", "planner_objective": "gain", "large_move_cost": True}, "large_move_cost=True"),
+    ({"head": "nc", "large_move_cost": 0.1}, "large_move_cost=0.1"),
     ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
     ({"pick_map_scale": 1.0, "pick_seed_std": 0.0}, "pick_seed_std=0.0"),
     ({"views": 3}, "views=3"),
@@ -230,18 +234,33 @@ class _NowAndNext(torch.nn.Module):
         return torch.tensor([nc, -30.0]).expand(len(features), 2)
 
 
-def test_gain_objective_scores_the_expected_nc_gain_without_the_large_action_penalty(env):
+def test_gain_objective_scores_the_expected_nc_gain_less_only_the_large_move_cost_asked_for(env):
     obs, _ = env.reset(seed=4)
     batch = observation_to_lerobot(obs)
     actions = torch.tensor([[[0.1, 0.1, 0.2, 0.2]], [[0.1, 0.1, 0.9, 0.9]]])  # the second moves past |a| = 0.7
     scores = {}
-    for objective in ("paper", "gain"):
-        policy = _policy(head="nc", planner_objective=objective).eval()
+    for objective, cost in (("paper", 0.0), ("gain", 0.0), ("gain", 0.15)):
+        policy = _policy(head="nc", planner_objective=objective, large_move_cost=cost).eval()
         policy.model.head = _NowAndNext()
         encoded = policy.encode_observation(batch)
-        scores[objective] = policy.scorer(policy.posterior(encoded), encoded)(actions)
-    assert torch.allclose(scores["gain"], torch.tensor([0.2, 0.2]), atol=1e-6)
-    assert torch.allclose(scores["paper"], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty
+        scores[objective, cost] = policy.scorer(policy.posterior(encoded), encoded)(actions)
+    assert torch.allclose(scores["gain", 0.0], torch.tensor([0.2, 0.2]), atol=1e-6)
+    assert torch.allclose(scores["paper", 0.0], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty
+    assert torch.allclose(scores["gain", 0.15], torch.tensor([0.2, 0.05]), atol=1e-6)  # a softer trust region
+
+
+def test_a_large_move_cost_keeps_the_plan_inside_the_papers_trust_region(env):
+    obs, _ = env.reset(seed=4)
+    batch = observation_to_lerobot(obs)
+    elite_reach, plan_reach = {}, {}
+    for cost in (0.0, 0.15):
+        policy = _policy(head="nc", planner_objective="gain", large_move_cost=cost, population=400).eval()
+        policy.model.head = _NowAndNext()  # every action gains the same: only the cost tells them apart
+        policy.reset()
+        plan_reach[cost] = float(policy.select_action(batch).abs().max())
+        elite_reach[cost] = [float(samples[top].abs().amax((1, 2)).max()) for samples, top in policy.last_plan_trace]
+    assert plan_reach[0.15] <= 0.7 and elite_reach[0.15][-1] <= 0.7  # the first draw may hold too few inside
+    assert elite_reach[0.0][0] > 0.7  # without the cost the elites come from the whole square
 
 
 def test_listwise_ranking_weighs_the_top_of_a_group_and_pairwise_does_not():

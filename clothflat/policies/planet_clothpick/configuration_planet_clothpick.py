@@ -50,7 +50,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     is empty; 0 is the paper's whole mask); `planner_dtype` fp32 or bf16 (autocast);
     `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
     with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
-    penalty that forbids moves the oracle makes).
+    penalty that forbids moves the oracle makes); `large_move_cost` (gain only; 0 is off) is a softer
+    trust region: the gain less this cost where any action coordinate passes the paper's |a| > 0.7.
     Dense pick map (`pick_map_scale` > 0, the loss weight; 0 is off): a 1x1 conv on the encoder's second
     feature map predicts, per cell, the NC change that a pick there led to in the data (trained at each
     transition's pick pixel); when acting, CEM's first iteration samples picks around the best cell on the
@@ -117,6 +118,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     pick_edge: int = 0
     planner_dtype: str = "fp32"
     planner_objective: str = "paper"
+    large_move_cost: float = 0.0
     stop_gain: float | None = None
     stop_nc: float = 0.9
     stop_mask_scale: float | None = None
@@ -155,6 +157,12 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if self.planner_objective == "gain" and self.head != "nc":
             raise ValueError(f"planet_clothpick planner_objective='gain' needs head='nc' (it predicts NC), "
                              f"got head={self.head!r}")
+        if not (isinstance(self.large_move_cost, (int, float)) and not isinstance(self.large_move_cost, bool)
+                and math.isfinite(self.large_move_cost) and 0 <= self.large_move_cost <= 1):
+            raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost!r} must be an NC change in [0, 1]")
+        if self.large_move_cost and self.planner_objective != "gain":
+            raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost} weighs the gain objective: it "
+                             f"needs planner_objective='gain', got {self.planner_objective!r}")
         if not (math.isfinite(self.ranking_scale) and self.ranking_scale >= 0):
             raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale!r} must be a finite number >= 0")
         if self.ranking_scale > 0 and self.head != "nc":

@@ -12,7 +12,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 
 from clothflat.data.augment import VIEWS, add_noise, quantise, random_symmetry_batch, transform_action, transform_image
 from clothflat.env.coverage import mask_nc
-from clothflat.env.rewards import PENALTY, paper_reward
+from clothflat.env.rewards import LARGE_ACTION, PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
 from clothflat.policies.planet_clothpick.rssm import RSSMState
@@ -331,7 +331,12 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             return lambda out, action: out[:, 0]
         nc_now = self.model.head(state.features())[:, 0]
         if self.config.planner_objective == "gain":
-            return lambda out, action: expected_gain(nc_now, out)
+            cost = self.config.large_move_cost
+
+            def gain(out: Tensor, action: Tensor) -> Tensor:
+                return expected_gain(nc_now, out) - cost * (action.float().abs().amax(-1) > LARGE_ACTION).float()
+
+            return gain
 
         def reward(out: Tensor, action: Tensor) -> Tensor:
             p_mispick = torch.sigmoid(out[:, 1].float())
