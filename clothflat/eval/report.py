@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 REPORT_STEPS = (5, 10, 20)
+SETBACK = 0.2  # an action that loses more NC than this undoes a good step's work (thrashing)
 # The paper's Table 2 (all tiers), NC / NI at steps 5, 10, 20 (reference section 6).
 PAPER_ROWS = {
     "RGB2RGB (paper)": ((0.78, 0.54), (0.92, 0.87), (0.99, 1.00)),
@@ -20,7 +21,8 @@ PAPER_ROWS = {
 
 
 def summarise(episodes: list[dict]) -> dict:
-    """Per tier and for all: NC and NI mean/std at the report steps, success, mis-picks, timing."""
+    """Per tier and for all: NC and NI mean/std at the report steps, success, mis-picks, stops, setbacks
+    (the share of episodes with an action that lost more than SETBACK NC), timing."""
     groups = {f"tier {t}": [e for e in episodes if e["tier"] == t] for t in sorted({e["tier"] for e in episodes})}
     groups["all"] = episodes
     out = {}
@@ -36,6 +38,7 @@ def summarise(episodes: list[dict]) -> dict:
         picks = [m for e in eps for m in e["mispick"]]
         row["mispick_rate"] = float(np.mean(picks)) if picks else 0.0
         row["stop_rate"] = float(np.mean([e.get("stop") is not None for e in eps]))  # episodes the policy stopped
+        row["setback_rate"] = float(np.mean((np.diff(nc, axis=1) < -SETBACK).any(axis=1)))
         seconds = [s for e in eps for s in e["seconds"]]
         row["s_per_action_mean"] = float(np.mean(seconds)) if seconds else 0.0
         row["s_per_action_p95"] = float(np.percentile(seconds, 95)) if seconds else 0.0

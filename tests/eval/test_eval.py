@@ -64,6 +64,9 @@ def test_ni_summary_edge_cases():
              "mispick": [True, False], "seconds": [0.2, 0.2]}
     s = summarise([flat_start, worse])
     assert s["all"]["mispick_rate"] == 0.25 and s["all"]["success"] == 0.5
+    assert s["all"]["setback_rate"] == 0.0  # losses of 0.02 and 0.1 are not setbacks
+    s = summarise([flat_start, {**worse, "nc": [0.6, 0.3, 0.7]}])
+    assert s["all"]["setback_rate"] == 0.5 and s["tier 4"]["setback_rate"] == 1.0
     assert s["tier 0"]["initial_nc"] == 1.0 and "nc@5" not in s["all"]  # 2-step episodes report no step 5
 
 
