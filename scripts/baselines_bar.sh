@@ -1,39 +1,47 @@
 #!/usr/bin/env bash
 # The [baselines] table: every baseline trained on the same data at the same budget, two at a time, one core
-# each, then evaluated on the eval bank (20 steps) beside PlaNet-ClothPick (the shipped model and the paper's
-# configuration), the oracle, random, mask-random and doing nothing, laid side by side by `clothflat report`.
+# each, then evaluated on the eval bank (20 steps) beside PlaNet-ClothPick (the shipped model, the paper's
+# configuration and [learning]'s best recipe: action-local, listwise ranking over SIBLINGS, acting with the
+# shipped settings), the oracle, random, mask-random and doing nothing, laid side by side by `clothflat report`.
 #   scripts/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]
 #     [EPISODES=100: eval states, spread over the tiers] [STOCK_STEPS="tdmpc=6000 bc-act=4000"]
-# clothflat's own policy types (Dreamer-N, Dreamer-cat, SLAC, DrQ-SAC, CURL-SAC, the paper's PlaNet-ClothPick)
+#     [SIBLINGS=datasets/generated/siblings]
+# clothflat's own policy types (Dreamer-N, Dreamer-cat, SLAC, DrQ-SAC, CURL-SAC, PlaNet-ClothPick's two recipes)
 # stop at MINUTES of wall clock; stock LeRobot ones (TD-MPC, BC-ACT) run STOCK_STEPS updates, sized from their
 # measured rates to about an hour on one core of this machine. Dreamer and SLAC are evaluated twice: with their
 # actor and with ClothMaskPick-MPC on their latent model (controller=cem). Each stage is skipped when its
 # output exists, so a rerun (or a later session) continues where an earlier one stopped.
 set -euo pipefail
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/baselines}"; episodes="${4:-100}"
-stock_steps="${5:-tdmpc=6000 bc-act=4000}"
+stock_steps="${5:-tdmpc=6000 bc-act=4000}"; siblings="${6:-datasets/generated/siblings}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 recipe="$(basename "$data")"
 [ -f "$data/meta/clothflat.json" ] || clothflat generate "$recipe" --out "$data" --workers 2 --resume
-python -c "from clothflat.data.cache import build_cache; build_cache('$data')"
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate siblings --out "$siblings" --workers 2 --resume
+for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
+  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
+done
 declare -A steps
 for pair in $stock_steps; do steps[${pair%%=*}]=${pair#*=}; done
 
-train_one() {  # name: a preset policies/NAME-cpu.json (or paper-config), trained into $out/NAME
+train_one() {  # name: a preset policies/NAME-cpu.json (or paper-config, planet-best), trained into $out/NAME
   local name="$1" run="$out/$1"
   [ -e "$run/checkpoints/last" ] && return 0
   local flags=(--dataset.root="$data" --output_dir="$run")
   case "$name" in
     paper-config) flags+=(--config_path=policies/cpu-small.json --policy.head=reward --policy.reward_scale=1.0
                           --policy.prior_reward_scale=0.1 --policy.belief=reset --time_budget_s=$((minutes * 60))) ;;
+    planet-best) flags+=(--config_path=policies/cpu-small.json --policy.action_local=true --policy.ranking_scale=10
+                         --policy.ranking_loss=listwise --siblings_root="$siblings" --sibling_groups=32
+                         --time_budget_s=$((minutes * 60))) ;;
     tdmpc|bc-act) flags+=(--config_path="policies/$name-cpu.json" --steps="${steps[$name]}") ;;
     *) flags+=(--config_path="policies/$name-cpu.json" --time_budget_s=$((minutes * 60))) ;;
   esac
   clothflat train "${flags[@]}" > "$out/$name.train.log" 2>&1 || echo "training $name failed: see $out/$name.train.log"
 }
 mkdir -p "$out"
-for name in paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act; do
+for name in planet-best paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act; do
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   train_one "$name" &
 done
@@ -49,8 +57,13 @@ evaluate() {  # label policy [planner overrides]
     --out "$results/$label" "${extra[@]}" > "$results/$label.log" 2>&1 \
     || echo "evaluation $label failed: see $results/$label.log"
 }
+# the best recipe acts as the shipped model does (its config.json's acting settings)
+shipped_acting="$(python -c "import json; c = json.load(open('clothflat/pretrained/cpu-small/config.json'))
+print(' '.join(f'{k}={c[k]}' for k in ('views', 'population', 'iterations', 'elite_fraction', 'stop_gain', 'stop_nc',
+      'stop_mask_scale', 'planner_objective', 'large_move_cost') if c.get(k) is not None))")"
 jobs_list=(
   "PlaNet-ClothPick-shipped|pretrained:cpu-small|"
+  "PlaNet-ClothPick-best-recipe|$out/planet-best/checkpoints/last|$shipped_acting"
   "PlaNet-ClothPick-paper-config|$out/paper-config/checkpoints/last|"
   "Dreamer-N|$out/dreamer-normal/checkpoints/last|"
   "Dreamer-N-CMP|$out/dreamer-normal/checkpoints/last|controller=cem population=2000 iterations=30"
