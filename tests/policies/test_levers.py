@@ -150,6 +150,8 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"head": "nc", "planner_objective": "gain", "large_move_cost": float("nan")}, "large_move_cost=nan"),
     ({"head": "nc", "planner_objective": "gain", "large_move_cost": True}, "large_move_cost=True"),
     ({"head": "nc", "large_move_cost": 0.1}, "large_move_cost=0.1"),
+    ({"large_move_nc": 1.5}, "large_move_nc=1.5"),
+    ({"large_move_nc": None}, "large_move_nc=None"),
     ({"pick_map_scale": -1.0}, "pick_map_scale=-1.0"),
     ({"pick_map_scale": 1.0, "pick_seed_std": 0.0}, "pick_seed_std=0.0"),
     ({"views": 3}, "views=3"),
@@ -239,14 +241,17 @@ def test_gain_objective_scores_the_expected_nc_gain_less_only_the_large_move_cos
     batch = observation_to_lerobot(obs)
     actions = torch.tensor([[[0.1, 0.1, 0.2, 0.2]], [[0.1, 0.1, 0.9, 0.9]]])  # the second moves past |a| = 0.7
     scores = {}
-    for objective, cost in (("paper", 0.0), ("gain", 0.0), ("gain", 0.15)):
-        policy = _policy(head="nc", planner_objective=objective, large_move_cost=cost).eval()
-        policy.model.head = _NowAndNext()
+    for objective, cost, from_nc in (("paper", 0.0, 0.0), ("gain", 0.0, 0.0), ("gain", 0.15, 0.0), ("gain", 0.15, 0.5),
+                                     ("gain", 0.15, 0.6)):
+        policy = _policy(head="nc", planner_objective=objective, large_move_cost=cost, large_move_nc=from_nc).eval()
+        policy.model.head = _NowAndNext()  # NC now 0.5
         encoded = policy.encode_observation(batch)
-        scores[objective, cost] = policy.scorer(policy.posterior(encoded), encoded)(actions)
-    assert torch.allclose(scores["gain", 0.0], torch.tensor([0.2, 0.2]), atol=1e-6)
-    assert torch.allclose(scores["paper", 0.0], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty
-    assert torch.allclose(scores["gain", 0.15], torch.tensor([0.2, 0.05]), atol=1e-6)  # a softer trust region
+        scores[objective, cost, from_nc] = policy.scorer(policy.posterior(encoded), encoded)(actions)
+    assert torch.allclose(scores["gain", 0.0, 0.0], torch.tensor([0.2, 0.2]), atol=1e-6)
+    assert torch.allclose(scores["paper", 0.0, 0.0], torch.tensor([0.2, -0.5]), atol=1e-6)  # the large-action penalty
+    for from_nc in (0.0, 0.5):  # a softer trust region, from a predicted NC on
+        assert torch.allclose(scores["gain", 0.15, from_nc], torch.tensor([0.2, 0.05]), atol=1e-6)
+    assert torch.allclose(scores["gain", 0.15, 0.6], torch.tensor([0.2, 0.2]), atol=1e-6)  # more crumpled than that: free
 
 
 def test_a_large_move_cost_keeps_the_plan_inside_the_papers_trust_region(env):

@@ -51,7 +51,9 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
     with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
     penalty that forbids moves the oracle makes); `large_move_cost` (gain only; 0 is off) is a softer
-    trust region: the gain less this cost where any action coordinate passes the paper's |a| > 0.7.
+    trust region: the gain less this cost where any action coordinate passes the paper's |a| > 0.7, once
+    the predicted NC is at least `large_move_nc` (0: always; large moves gain on crumpled cloth and undo
+    the work on nearly flat cloth).
     Dense pick map (`pick_map_scale` > 0, the loss weight; 0 is off): a 1x1 conv on the encoder's second
     feature map predicts, per cell, the NC change that a pick there led to in the data (trained at each
     transition's pick pixel); when acting, CEM's first iteration samples picks around the best cell on the
@@ -119,6 +121,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     planner_dtype: str = "fp32"
     planner_objective: str = "paper"
     large_move_cost: float = 0.0
+    large_move_nc: float = 0.0
     stop_gain: float | None = None
     stop_nc: float = 0.9
     stop_mask_scale: float | None = None
@@ -160,6 +163,9 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if not (isinstance(self.large_move_cost, (int, float)) and not isinstance(self.large_move_cost, bool)
                 and math.isfinite(self.large_move_cost) and 0 <= self.large_move_cost <= 1):
             raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost!r} must be an NC change in [0, 1]")
+        if not (isinstance(self.large_move_nc, (int, float)) and not isinstance(self.large_move_nc, bool)
+                and 0 <= self.large_move_nc <= 1):
+            raise ValueError(f"planet_clothpick large_move_nc={self.large_move_nc!r} must be an NC in [0, 1]")
         if self.large_move_cost and self.planner_objective != "gain":
             raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost} weighs the gain objective: it "
                              f"needs planner_objective='gain', got {self.planner_objective!r}")

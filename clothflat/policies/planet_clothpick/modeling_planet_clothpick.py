@@ -331,7 +331,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             return lambda out, action: out[:, 0]
         nc_now = self.model.head(state.features())[:, 0]
         if self.config.planner_objective == "gain":
-            cost = self.config.large_move_cost
+            cost = self.config.large_move_cost * (nc_now.float() >= self.config.large_move_nc).float()
 
             def gain(out: Tensor, action: Tensor) -> Tensor:
                 return expected_gain(nc_now, out) - cost * (action.float().abs().amax(-1) > LARGE_ACTION).float()
