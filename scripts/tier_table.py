@@ -29,7 +29,7 @@ def main() -> None:
         s = r["summary"]
         rows.append((r["label"], *(f"{s[g]['nc@10'][0]:.2f} / {s[g]['nc@20'][0]:.2f}" for g in groups),
                      f"{s['all']['nc@5'][0]:.2f}", f"{s['all']['mispick_rate']:.2f}",
-                     f"{s['all'].get('stop_rate', 0.0):.2f}", f"{s['all']['setback_rate']:.2f}",
+                     f"{s['all']['stop_rate']:.2f}", f"{s['all']['setback_rate']:.2f}",
                      f"{s['all']['s_per_action_mean']:.2f}"))
     start = results[0]["summary"]
     rows.append(("do nothing (initial NC)", *(f"{start[g]['initial_nc']:.2f}" for g in groups),
