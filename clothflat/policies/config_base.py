@@ -47,18 +47,24 @@ class WindowPolicyConfig(PreTrainedConfig):
         return list(range(self.sequence_length))
 
     def check_fields(self, integers: dict[str, int] = (), fractions: tuple[str, ...] = (),
-                     positive: tuple[str, ...] = ()) -> None:
-        """Refuse, by name and value: `integers` below their minimum, `fractions` outside [0, 1], and
-        `positive` fields that are not finite numbers > 0."""
+                     positive: tuple[str, ...] = (), ranges: dict[str, tuple[float, float]] = ()) -> None:
+        """Refuse, by name and value: `integers` below their minimum, `fractions` outside [0, 1], `positive`
+        fields that are not finite numbers > 0, and `ranges` fields that are not finite numbers in [low, high]
+        (`high` may be math.inf). Booleans are not numbers here."""
         for name, low in dict(integers).items():
             value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{self.type} {name}={value!r} must be an integer >= {low}")
-        for name in fractions:
+        for name, (low, high) in {**{name: (0, 1) for name in fractions}, **dict(ranges)}.items():
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and 0 <= value <= 1):
-                raise ValueError(f"{self.type} {name}={value!r} must be in [0, 1]")
+            if not (_is_finite_number(value) and low <= value <= high):
+                bound = f">= {low}" if high == math.inf else f"in [{low}, {high}]"
+                raise ValueError(f"{self.type} {name}={value!r} must be a finite number {bound}")
         for name in positive:
             value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (_is_finite_number(value) and value > 0):
                 raise ValueError(f"{self.type} {name}={value!r} must be a finite number > 0")
+
+
+def _is_finite_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

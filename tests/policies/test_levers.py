@@ -9,7 +9,9 @@ from clothflat.env import load_states
 from clothflat.eval.evaluate import evaluate
 from clothflat.planning import on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import edge_band
+from clothflat.policies.pretrained import resolve_pretrained
 from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
 from clothflat.policies.planet_clothpick.world_model import ranking_loss
 
@@ -160,6 +162,11 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     ({"views": True}, "views=True"),
     ({"view_pessimism": -1.0}, "view_pessimism=-1.0"),
     ({"view_pessimism": float("nan")}, "view_pessimism=nan"),
+    ({"view_pessimism": True}, "view_pessimism=True"),
+    ({"pick_map_scale": float("inf")}, "pick_map_scale=inf"),
+    ({"stop_nc": True}, "stop_nc=True"),
+    ({"head": "nc", "stop_gain": float("nan")}, "stop_gain=nan"),
+    ({"population": True}, "population=True"),
 ])
 def test_bad_lever_values_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):
@@ -308,3 +315,13 @@ def test_pick_edge_plans_picks_on_the_outline(env):
     policy.select_action(batch)
     samples, _ = policy.last_plan_trace[0]
     assert bool(on_mask(samples[:, 0, :2], band).all())
+
+
+def test_acting_settings_carry_how_the_shipped_model_plans_and_nothing_it_learned():
+    shipped = PlaNetClothPickConfig.from_pretrained(resolve_pretrained("pretrained:cpu-small"))
+    acting = acting_settings(shipped)
+    assert {"belief", "population", "views", "large_move_cost", "stop_gain", "view_pessimism"} <= set(acting)
+    assert not {"cnn_depth", "action_local", "ranking_scale", "sequence_length", "seed"} & set(acting)
+    other = PlaNetClothPickConfig(device="cpu", head="nc", **acting)
+    assert acting_settings(other) == acting
+    assert (other.views, other.large_move_cost) == (shipped.views, shipped.large_move_cost) != (1, 0.0)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
@@ -11,7 +11,7 @@ from lerobot.optim import AdamConfig
 from clothflat.policies.config_base import IMAGE_KEY, WindowPolicyConfig
 from clothflat.policies.planet_clothpick.world_model import RANKING_LOSSES, expand_keys
 
-__all__ = ["IMAGE_KEY", "PlaNetClothPickConfig"]
+__all__ = ["IMAGE_KEY", "PlaNetClothPickConfig", "acting_settings"]
 
 
 @PreTrainedConfig.register_subclass("planet_clothpick")
@@ -142,6 +142,9 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"planet_clothpick {name}={getattr(self, name)!r}; choose one of {allowed}")
+        self.check_fields(integers={"pick_edge": 0}, positive=("pick_seed_std",),
+                          fractions=("stop_nc", "large_move_cost", "large_move_nc"),
+                          ranges={name: (0, math.inf) for name in ("ranking_scale", "pick_map_scale", "view_pessimism")})
         input_keys, output_keys = expand_keys(self.inputs), expand_keys(self.outputs)
         if not set(input_keys) <= {"rgb", "depth"}:
             raise ValueError(f"planet_clothpick inputs={self.inputs!r}: use rgb, depth or rgbd")
@@ -153,43 +156,25 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
             raise ValueError(f"planet_clothpick action_local=True plans at horizon 1 only, got horizon={self.horizon}"
                              " (later steps have no observation to read features from)")
         if self.stop_gain is not None:
-            if not math.isfinite(self.stop_gain) or abs(self.stop_gain) > 1:
-                raise ValueError(f"planet_clothpick stop_gain={self.stop_gain!r} must be a finite NC change in [-1, 1]")
+            self.check_fields(ranges={"stop_gain": (-1, 1)})
             if self.head != "nc":
                 raise ValueError(f"planet_clothpick stop_gain needs head='nc' (it predicts NC), got head={self.head!r}")
         if self.planner_objective == "gain" and self.head != "nc":
             raise ValueError(f"planet_clothpick planner_objective='gain' needs head='nc' (it predicts NC), "
                              f"got head={self.head!r}")
-        if not (isinstance(self.large_move_cost, (int, float)) and not isinstance(self.large_move_cost, bool)
-                and math.isfinite(self.large_move_cost) and 0 <= self.large_move_cost <= 1):
-            raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost!r} must be an NC change in [0, 1]")
-        if not (isinstance(self.large_move_nc, (int, float)) and not isinstance(self.large_move_nc, bool)
-                and 0 <= self.large_move_nc <= 1):
-            raise ValueError(f"planet_clothpick large_move_nc={self.large_move_nc!r} must be an NC in [0, 1]")
         if self.large_move_cost and self.planner_objective != "gain":
             raise ValueError(f"planet_clothpick large_move_cost={self.large_move_cost} weighs the gain objective: it "
                              f"needs planner_objective='gain', got {self.planner_objective!r}")
-        if not (math.isfinite(self.ranking_scale) and self.ranking_scale >= 0):
-            raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale!r} must be a finite number >= 0")
         if self.ranking_scale > 0 and self.head != "nc":
             raise ValueError(f"planet_clothpick ranking_scale={self.ranking_scale} ranks predicted NC: it needs "
                              f"head='nc', got head={self.head!r}")
         if self.ranking_loss not in RANKING_LOSSES:
             raise ValueError(f"planet_clothpick ranking_loss={self.ranking_loss!r}: choose one of {RANKING_LOSSES}")
-        if not (isinstance(self.pick_map_scale, (int, float)) and math.isfinite(self.pick_map_scale)
-                and self.pick_map_scale >= 0):
-            raise ValueError(f"planet_clothpick pick_map_scale={self.pick_map_scale!r} must be a finite number >= 0")
-        self.check_fields(integers={"pick_edge": 0}, positive=("pick_seed_std",))
         if self.pick_edge and self.mask_source == "none":
             raise ValueError(f"planet_clothpick pick_edge={self.pick_edge} narrows the mask: it needs a "
                              f"mask_source, got mask_source='none'")
         if self.views not in (1, 2, 4, 8) or isinstance(self.views, bool):
             raise ValueError(f"planet_clothpick views={self.views!r}: choose one of (1, 2, 4, 8)")
-        if not (isinstance(self.view_pessimism, (int, float)) and math.isfinite(self.view_pessimism)
-                and self.view_pessimism >= 0):
-            raise ValueError(f"planet_clothpick view_pessimism={self.view_pessimism!r} must be a finite number >= 0")
-        if not (isinstance(self.stop_nc, (int, float)) and 0 <= self.stop_nc <= 1):
-            raise ValueError(f"planet_clothpick stop_nc={self.stop_nc!r} must be in [0, 1]")
         if self.stop_mask_scale is not None:
             self.check_fields(positive=("stop_mask_scale",))
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,
@@ -212,3 +197,10 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, eps=self.optimizer_eps, grad_clip_norm=self.grad_clip_norm)
+
+
+def acting_settings(config: PlaNetClothPickConfig) -> dict:
+    """The acting fields of `config` (those declared from `belief` to `view_pessimism`: how a trained model
+    plans, not what it learned), for acting another checkpoint as this one does (`clothflat eval --planner`)."""
+    names = [f.name for f in fields(config)]
+    return {name: getattr(config, name) for name in names[names.index("belief"):names.index("view_pessimism") + 1]}

@@ -1,0 +1,28 @@
+# screen: the paper's mixture at 300 episodes, for screening levers cheaply (with screen-siblings, about
+# 35 minutes on 2 slow cores, 15 on the usual ones); not a budget recipe: screens compare rows on it alone.
+name: screen
+version: 1.0.0
+description: The paper's data mixture at 300 episodes of 20 steps, for screens.
+seed: 0
+steps: 20
+storage: image
+image_keys: [rgb, depth, mask]
+shard_episodes: 25
+states: dev
+test_episodes: 6
+groups:
+  - episodes: 268
+    start: crumpled
+    policies:
+      - {policy: random, fraction: 0.1}
+      - {policy: corner, fraction: 0.1}
+      - {policy: [oracle, "fold-*"], fraction: 0.4}
+      - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
+      - {policy: mix, fraction: 0.1}
+  - episodes: 32
+    start: flattened
+    min_nc: 0.85
+    policies:
+      - {policy: oracle, fraction: 0.2}
+      - {policy: noisy-oracle, fraction: 0.2}
+      - {policy: small-drag, fraction: 0.6}
