@@ -58,12 +58,7 @@ evaluate() {  # label policy [planner overrides]
     || echo "evaluation $label failed: see $results/$label.log"
 }
 # the best recipe acts as the shipped model does (its config.json's acting settings)
-shipped_acting="$(python -c "import json
-from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
-from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
-from clothflat.policies.pretrained import resolve_pretrained
-config = PlaNetClothPickConfig.from_pretrained(resolve_pretrained('pretrained:cpu-small'))
-print(' '.join(f'{k}={json.dumps(v)}' for k, v in acting_settings(config).items()))")"
+shipped_acting="$(python -c "from clothflat.policies.pretrained import acting_words; print(acting_words('pretrained:cpu-small'))")"
 jobs_list=(
   "PlaNet-ClothPick-shipped|pretrained:cpu-small|"
   "PlaNet-ClothPick-best-recipe|$out/planet-best/checkpoints/last|$shipped_acting"

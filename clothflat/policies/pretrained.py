@@ -29,3 +29,15 @@ def resolve_pretrained(spec: str) -> Path:
     if name not in shipped_models():
         raise ValueError(f"no shipped model named {name!r}; shipped: {', '.join(shipped_models()) or 'none'}")
     return SHIPPED_DIR / name
+
+
+def acting_words(spec: str) -> str:
+    """A shipped planet_clothpick model's acting settings as `clothflat eval --planner` KEY=VALUE words
+    (values as JSON), for acting another checkpoint as the shipped one does."""
+    import json
+
+    from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+    from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
+
+    config = PlaNetClothPickConfig.from_pretrained(resolve_pretrained(spec))
+    return " ".join(f"{key}={json.dumps(value)}" for key, value in acting_settings(config).items())

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from clothflat.cli import key_values
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import load_states
 from clothflat.eval.evaluate import evaluate
@@ -11,7 +12,7 @@ from clothflat.planning import on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import edge_band
-from clothflat.policies.pretrained import resolve_pretrained
+from clothflat.policies.pretrained import acting_words, resolve_pretrained
 from clothflat.policies.planet_clothpick.rssm import conv_grid, fourier_features, sample_points
 from clothflat.policies.planet_clothpick.world_model import ranking_loss
 
@@ -325,3 +326,4 @@ def test_acting_settings_carry_how_the_shipped_model_plans_and_nothing_it_learne
     other = PlaNetClothPickConfig(device="cpu", head="nc", **acting)
     assert acting_settings(other) == acting
     assert (other.views, other.large_move_cost) == (shipped.views, shipped.large_move_cost) != (1, 0.0)
+    assert key_values(acting_words("pretrained:cpu-small").split()) == acting  # what the scripts pass to --planner

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# A cheap screen of [learning]'s levers 5 and 6 on top of the shipped recipe (action-local, listwise ranking
+# over sibling groups): the recipe itself, with the dense pick map seeding CEM (lever 6,
+# `pick_map_scale`), with only the cloth mask decoded (lever 5, `outputs=mask`, as LaGarNet) and with a
+# deeper head too (`head_layers=5`), two trainings at a time, one core each, MINUTES of wall clock each;
+# then each acts with the shipped model's acting settings on the first EPISODES eval-bank states.
+#   scripts/lever_screen.sh [MINUTES=22] [DATA=datasets/generated/screen] [SIBLINGS=datasets/generated/screen-siblings]
+#     [OUT=outputs/screen] [EPISODES=50]
+# A screen ranks levers on small data at a short budget; the bar is judged at the full budget.
+# Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
+set -euo pipefail
+minutes="${1:-22}"; data="${2:-datasets/generated/screen}"; siblings="${3:-datasets/generated/screen-siblings}"
+out="${4:-outputs/screen}"; episodes="${5:-50}"
+source "$(dirname "$0")/venv.sh"
+export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
+[ -f "$data/meta/clothflat.json" ] || clothflat generate screen --out "$data" --workers 2 --resume
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate screen-siblings --out "$siblings" --workers 2 --resume
+for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
+  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
+done
+mkdir -p "$out/results"
+recipe="--policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
+  --sibling_groups=32"
+declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-only]="--policy.outputs=mask"
+  [mask-only-head5]="--policy.outputs=mask --policy.head_layers=5")
+runs=(recipe pick-map mask-only mask-only-head5)
+for run in "${runs[@]}"; do
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+  [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \
+    --dataset.root="$data" --output_dir="$out/$run" --policy.device=cpu --time_budget_s=$((minutes * 60)) \
+    $recipe ${lever[$run]} > "$out/$run.train.log" 2>&1 &
+done
+wait
+acting="$(python -c "from clothflat.policies.pretrained import acting_words; print(acting_words('pretrained:cpu-small'))")"
+read -ra planner <<< "--planner $acting"
+for run in "${runs[@]}"; do  # two evaluations at a time
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+  [ -f "$out/results/$run/result.json" ] || clothflat eval --policy "$out/$run/checkpoints/last" --label "$run" \
+    --episodes "$episodes" --steps 20 --workers 1 --out "$out/results/$run" "${planner[@]}" \
+    > "$out/results/$run.log" 2>&1 &
+done
+wait
+python scripts/tier_table.py "$out"/results/*/result.json | tee "$out/results/table.md"
