@@ -121,8 +121,8 @@ def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Ge
 def sibling_batch(cache: SequenceCache, groups: int, rng: np.random.Generator, keys: tuple[str, ...],
                   episodes: np.ndarray | None = None, prefix: str = "siblings.") -> dict[str, torch.Tensor]:
     """`groups` random sibling groups of a sibling-layout dataset (clothflat.data.siblings), under `prefix`:
-    root images (G, 1, C, H, W) as `to_lerobot_batch` gives them; the candidates' `action` (G, K, 4),
-    `observation.nc` after each and `next.mispick` (G, K)."""
+    root images (G, 1, C, H, W) as `to_lerobot_batch` gives them, the root's NC `root_nc` (G,); the
+    candidates' `action` (G, K, 4), `observation.nc` after each and `next.mispick` (G, K)."""
     pool = np.arange(cache.num_episodes) if episodes is None else np.asarray(episodes)
     ep = pool[rng.integers(len(pool), size=groups)]
     k = int(cache.episode_length[ep].min()) - 1
@@ -135,6 +135,7 @@ def sibling_batch(cache: SequenceCache, groups: int, rng: np.random.Generator, k
     out["action"] = torch.from_numpy(np.asarray(cache.arrays["action"][outcome]).reshape(groups, k, 4))
     out["observation.nc"] = torch.from_numpy(np.asarray(cache.arrays["nc"][outcome]).reshape(groups, k))
     out["next.mispick"] = torch.from_numpy(np.asarray(cache.arrays["mispick"][outcome]).reshape(groups, k))
+    out["root_nc"] = torch.from_numpy(np.asarray(cache.arrays["nc"][start]))
     return {prefix + name: value for name, value in out.items()}
 
 

@@ -69,6 +69,9 @@ def test_sibling_batch_gathers_roots_and_candidates(sibling_dataset):
     assert batch["siblings.action"].shape == (5, k, 4) and batch["siblings.observation.nc"].shape == (5, k)
     assert batch["siblings.next.mispick"].dtype == torch.bool
     assert float(batch["siblings.action"].abs().sum()) > 0  # candidates, not the root's zero action
+    root_nc = batch["siblings.root_nc"]
+    assert root_nc.shape == (5,) and bool(((root_nc > 0) & (root_nc <= 1)).all())
+    assert not torch.equal(root_nc[:, None].expand(5, k), batch["siblings.observation.nc"])  # before, not after
     again = sibling_batch(cache, 5, np.random.default_rng(0), ("rgb", "mask"))
     assert all(torch.equal(batch[key], again[key]) for key in batch)
 
@@ -114,6 +117,29 @@ def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset, kind):
         optimizer.step()
         losses.append(terms["ranking"])
     assert losses[-1] < 0.5 * losses[0]
+
+
+def test_the_pick_map_learns_every_candidates_nc_change_from_sibling_groups(sibling_dataset):
+    torch.manual_seed(0)
+    policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", **TINY, observation_scale=0,
+                                                         kl_scale=0, reward_scale=0, prior_reward_scale=0,
+                                                         overshooting_kl_scale=0, pick_map_scale=1,
+                                                         augment=False)).train()
+    cache = build_cache(sibling_dataset, progress=False)
+    batch = {**cache_batch(cache, 2, 2, np.random.default_rng(0), ("rgb",)),
+             **sibling_batch(cache, 4, np.random.default_rng(1), ("rgb",))}
+    optimizer = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(40):
+        loss, terms = policy(batch)
+        assert float(loss.detach()) == pytest.approx(terms["pick_map"] + terms["sibling_pick_map"], rel=1e-4)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(terms["sibling_pick_map"])
+    assert losses[0] > 0 and losses[-1] < 0.5 * losses[0]
+    without = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", **TINY, ranking_scale=1)).train()
+    assert "sibling_pick_map" not in without(batch)[1]  # no map, no term
 
 
 def test_sibling_recipes_keep_other_recipes_hashes():

@@ -172,6 +172,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             terms.update(sibling)
             terms["loss"] = terms["loss"] + c.prior_reward_scale * sibling["sibling_nc"] \
                 + c.ranking_scale * sibling["ranking"]
+            if "sibling_pick_map" in sibling:
+                terms["loss"] = terms["loss"] + c.pick_map_scale * sibling["sibling_pick_map"]
         return terms, post, valid
 
     def _augmented(self, images: dict[str, Tensor], action: Tensor) -> tuple[dict[str, Tensor], Tensor]:
@@ -189,7 +191,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
     def _sibling_terms(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Losses on sibling groups (`siblings.*` keys of a training batch: root images (G, 1, C, H, W),
-        `action` (G, K, 4), `observation.nc` and `next.mispick` (G, K) of the outcomes)."""
+        `action` (G, K, 4), `observation.nc` and `next.mispick` (G, K) of the outcomes, `root_nc` (G,))."""
         c = self.config
         if c.head != "nc":
             raise ValueError(f"sibling groups train the NC head: planet_clothpick head={c.head!r} cannot use them")
@@ -197,7 +199,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         action = batch["action"].float()
         model_images, action = self._augmented(images, action)  # one symmetry per group: root and candidates
         return self.model.sibling_loss(model_images, action, batch["observation.nc"].float(),
-                                       batch["next.mispick"].bool(), c.ranking_loss)
+                                       batch["next.mispick"].bool(), c.ranking_loss, batch["root_nc"].float())
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
