@@ -3,7 +3,8 @@
 # over sibling groups): the recipe itself, with the dense pick map seeding CEM (lever 6,
 # `pick_map_scale`), with only the cloth mask decoded (lever 5, `outputs=mask`, as LaGarNet) and with a
 # deeper head too (`head_layers=5`), two trainings at a time, one core each, MINUTES of wall clock each;
-# then each acts with the shipped model's acting settings on the first EPISODES eval-bank states.
+# then each acts with the shipped model's acting settings on the first EPISODES eval-bank states. Trained in fp32 on
+# a CPU without native bf16 (clothflat.training.train.native_bf16_cpu), else with the preset's bf16 autocast.
 #   scripts/lever_screen.sh [MINUTES=22] [DATA=datasets/generated/screen] [SIBLINGS=datasets/generated/screen-siblings]
 #     [OUT=outputs/screen] [EPISODES=50]
 # A screen ranks levers on small data at a short budget; the bar is judged at the full budget.
@@ -19,7 +20,9 @@ for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
 mkdir -p "$out/results"
-recipe="--policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
+# bf16 autocast (the preset's use_amp) only where the CPU has native bf16: emulated, it is 3.3x slower than fp32
+amp="$(python -c "from clothflat.training.train import native_bf16_cpu; print(str(native_bf16_cpu() is not False).lower())")"
+recipe="--policy.use_amp=$amp --policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
   --sibling_groups=32"
 declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-only]="--policy.outputs=mask"
   [mask-only-head5]="--policy.outputs=mask --policy.head_layers=5")

@@ -7,6 +7,7 @@ import contextlib
 import json
 import shutil
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -23,6 +24,16 @@ from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
 
 CHECKPOINTS = "checkpoints"
+
+
+def native_bf16_cpu(cpuinfo: Path = Path("/proc/cpuinfo")) -> bool | None:
+    """Whether this machine's CPU computes bf16 natively (x86 `avx512_bf16` or `amx_bf16`, Arm `bf16` among
+    the `cpuinfo` flags); None where that cannot be read. Without it, bf16 autocast on the CPU is emulated."""
+    try:
+        flags = set(cpuinfo.read_text().split())
+    except OSError:
+        return None
+    return bool(flags & {"avx512_bf16", "amx_bf16", "bf16"})
 
 
 def train_split(root: Path) -> np.ndarray | None:
@@ -136,6 +147,11 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     sibling_episodes = train_split(Path(cfg.siblings_root)) if siblings is not None else None
     keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))
     amp = torch.autocast(torch.device(device).type, dtype=torch.bfloat16) if c.use_amp else contextlib.nullcontext()
+    if c.use_amp and torch.device(device).type == "cpu" and native_bf16_cpu() is False and main:
+        warnings.warn("use_amp=True on a CPU without native bf16 (no avx512_bf16 or amx_bf16 in /proc/cpuinfo): "
+                      "autocast emulates bf16 here, 3.3x slower per update than fp32 on one such machine; "
+                      "--policy.use_amp=false trains in fp32 (other weights than a bf16 run of the same seed)",
+                      RuntimeWarning, stacklevel=2)
     out.mkdir(parents=True, exist_ok=True)
     log = (out / "train_log.jsonl").open("a") if main else None
 

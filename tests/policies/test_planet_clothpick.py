@@ -289,3 +289,29 @@ def test_horizon_two_with_a_decoded_mask_plans(env):
     obs, _ = env.reset(seed=0)
     action = policy.select_action(observation_to_lerobot(obs))
     assert action.shape == (1, 4) and bool(on_mask(action[:, :2], torch.from_numpy(obs["mask"]))[0])
+
+
+@pytest.mark.parametrize("native, warned", [(False, True), (True, False), (None, False)])
+def test_bf16_autocast_on_a_cpu_without_native_bf16_warns(dataset, tmp_path, monkeypatch, native, warned):
+    import warnings
+
+    from clothflat.training import train as train_module
+
+    monkeypatch.setattr(train_module, "native_bf16_cpu", lambda: native)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _train_tiny(dataset, tmp_path, "--steps=1", "--batch_size=2", "--policy.use_amp=true")
+    hits = [w for w in caught if "without native bf16" in str(w.message)]
+    assert len(hits) == int(warned)
+    assert not warned or "--policy.use_amp=false" in str(hits[0].message)
+
+
+def test_native_bf16_reads_the_cpu_flags(tmp_path):
+    from clothflat.training.train import native_bf16_cpu
+
+    cpuinfo = tmp_path / "cpuinfo"
+    for text, expected in [("flags : fpu avx512f avx512_bf16\n", True), ("flags : fpu avx512f\n", False),
+                           ("flags : fpu amx_bf16 amx_tile\n", True), ("Features : fp asimd bf16\n", True)]:
+        cpuinfo.write_text(text)
+        assert native_bf16_cpu(cpuinfo) is expected
+    assert native_bf16_cpu(tmp_path / "missing") is None
