@@ -96,50 +96,41 @@ def test_training_reads_siblings_and_refuses_swapped_layouts(dataset, sibling_da
         parse_train_flags([f"--dataset.root={dataset}", "--sibling_groups=0"])
 
 
-@pytest.mark.parametrize("kind", ["pairwise", "listwise"])
-def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset, kind):
-    """A few updates on the ranking loss alone order one batch's candidates as the simulator does."""
+def _fit_one_batch(sibling_dataset, updates: int, **fields) -> list[dict]:
+    """Adam on one batch of sequences and sibling groups for a TINY nc-head policy whose only losses are
+    those `fields` switch on; each update's loss terms, with the total as `total`."""
     torch.manual_seed(0)
-    policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", action_local=True, **TINY,
-                                                         observation_scale=0, kl_scale=0, reward_scale=0,
-                                                         prior_reward_scale=0, overshooting_kl_scale=0,
-                                                         ranking_scale=1, ranking_loss=kind,
-                                                         augment=False)).train()
+    off = dict(observation_scale=0, kl_scale=0, reward_scale=0, prior_reward_scale=0, overshooting_kl_scale=0)
+    policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", **TINY, **off, augment=False,
+                                                         **fields)).train()
     cache = build_cache(sibling_dataset, progress=False)
     batch = {**cache_batch(cache, 2, 2, np.random.default_rng(0), ("rgb",)),
              **sibling_batch(cache, 4, np.random.default_rng(1), ("rgb",))}
     optimizer = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(60):
+    steps = []
+    for _ in range(updates):
         loss, terms = policy(batch)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(terms["ranking"])
+        steps.append({**terms, "total": float(loss.detach())})
+    return steps
+
+
+@pytest.mark.parametrize("kind", ["pairwise", "listwise"])
+def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset, kind):
+    """A few updates on the ranking loss alone order one batch's candidates as the simulator does."""
+    losses = [t["ranking"] for t in _fit_one_batch(sibling_dataset, 60, action_local=True, ranking_scale=1,
+                                                     ranking_loss=kind)]
+    assert "sibling_pick_map" not in _fit_one_batch(sibling_dataset, 1, ranking_scale=1)[0]  # no map, no term
     assert losses[-1] < 0.5 * losses[0]
 
 
 def test_the_pick_map_learns_every_candidates_nc_change_from_sibling_groups(sibling_dataset):
-    torch.manual_seed(0)
-    policy = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", **TINY, observation_scale=0,
-                                                         kl_scale=0, reward_scale=0, prior_reward_scale=0,
-                                                         overshooting_kl_scale=0, pick_map_scale=1,
-                                                         augment=False)).train()
-    cache = build_cache(sibling_dataset, progress=False)
-    batch = {**cache_batch(cache, 2, 2, np.random.default_rng(0), ("rgb",)),
-             **sibling_batch(cache, 4, np.random.default_rng(1), ("rgb",))}
-    optimizer = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(40):
-        loss, terms = policy(batch)
-        assert float(loss.detach()) == pytest.approx(terms["pick_map"] + terms["sibling_pick_map"], rel=1e-4)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(terms["sibling_pick_map"])
+    steps = _fit_one_batch(sibling_dataset, 40, pick_map_scale=1)
+    assert all(t["total"] == pytest.approx(t["pick_map"] + t["sibling_pick_map"], rel=1e-4) for t in steps)
+    losses = [t["sibling_pick_map"] for t in steps]
     assert losses[0] > 0 and losses[-1] < 0.5 * losses[0]
-    without = PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", head="nc", **TINY, ranking_scale=1)).train()
-    assert "sibling_pick_map" not in without(batch)[1]  # no map, no term
 
 
 def test_sibling_recipes_keep_other_recipes_hashes():
