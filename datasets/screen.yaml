@@ -1,5 +1,5 @@
-# screen: the paper's mixture at 300 episodes, for screening levers cheaply (with screen-siblings, about
-# 35 minutes on 2 slow cores, 15 on the usual ones); not a budget recipe: screens compare rows on it alone.
+# screen: the paper's mixture at 300 episodes, for screening levers cheaply (with screen-siblings, 40 minutes
+# of generation on a slow 2-core machine); not a budget recipe: screens compare rows on it alone.
 name: screen
 version: 1.0.0
 description: The paper's data mixture at 300 episodes of 20 steps, for screens.

@@ -122,7 +122,6 @@ def test_the_ranking_loss_orders_one_groups_candidates(sibling_dataset, kind):
     """A few updates on the ranking loss alone order one batch's candidates as the simulator does."""
     losses = [t["ranking"] for t in _fit_one_batch(sibling_dataset, 60, action_local=True, ranking_scale=1,
                                                      ranking_loss=kind)]
-    assert "sibling_pick_map" not in _fit_one_batch(sibling_dataset, 1, ranking_scale=1)[0]  # no map, no term
     assert losses[-1] < 0.5 * losses[0]
 
 
@@ -131,6 +130,7 @@ def test_the_pick_map_learns_every_candidates_nc_change_from_sibling_groups(sibl
     assert all(t["total"] == pytest.approx(t["pick_map"] + t["sibling_pick_map"], rel=1e-4) for t in steps)
     losses = [t["sibling_pick_map"] for t in steps]
     assert losses[0] > 0 and losses[-1] < 0.5 * losses[0]
+    assert "sibling_pick_map" not in _fit_one_batch(sibling_dataset, 1, ranking_scale=1)[0]  # no map, no term
 
 
 def test_sibling_recipes_keep_other_recipes_hashes():

@@ -199,7 +199,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         action = batch["action"].float()
         model_images, action = self._augmented(images, action)  # one symmetry per group: root and candidates
         return self.model.sibling_loss(model_images, action, batch["observation.nc"].float(),
-                                       batch["next.mispick"].bool(), c.ranking_loss, batch["root_nc"].float())
+                                       batch["next.mispick"].bool(), batch["root_nc"].float(), c.ranking_loss)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

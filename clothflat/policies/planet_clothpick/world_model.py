@@ -199,18 +199,17 @@ class WorldModel(nn.Module):
         return terms, post
 
     def sibling_loss(self, images: dict[str, torch.Tensor], actions: torch.Tensor, next_nc: torch.Tensor,
-                     mispick: torch.Tensor, kind: str = "pairwise", root_nc: torch.Tensor | None = None
-                     ) -> dict[str, torch.Tensor]:
+                     mispick: torch.Tensor, root_nc: torch.Tensor, kind: str = "pairwise") -> dict[str, torch.Tensor]:
         """Head and ranking losses on sibling groups, scored as the planner scores candidates: the root's
         posterior mean from a zero belief, then the prior mean after each candidate (no sampling).
 
         images: model-scale (G, 1, C, H, W) root observations per key; actions (G, K, 4) candidates taken
-        at the root; next_nc, mispick (G, K) their outcomes. `sibling_nc` is the head loss on the priors;
-        `ranking` is, with `kind` "pairwise", the logistic loss on predicted NC over the pairs whose
-        true NC differs by more than RANK_MIN_GAP, or with "listwise" the cross-entropy from the softmax of
-        the true NC to the softmax of the predicted NC over each group; both at temperature RANK_TEMPERATURE.
-        With a pick map and the roots' NC (G,), `sibling_pick_map` is the map's squared error at every
-        candidate's pick pixel against its NC change (K picks per root, many of them off the experts' path)."""
+        at the root; next_nc, mispick (G, K) their outcomes; root_nc (G,) the roots' NC. `sibling_nc` is the
+        head loss on the priors; `ranking` is, with `kind` "pairwise", the logistic loss on predicted NC over
+        the pairs whose true NC differs by more than RANK_MIN_GAP, or with "listwise" the cross-entropy from
+        the softmax of the true NC to the softmax of the predicted NC over each group; both at temperature
+        RANK_TEMPERATURE. With a pick map, `sibling_pick_map` is the map's squared error at every candidate's
+        pick pixel against its NC change from the root (K picks per root, many off the experts' path)."""
         groups, k = actions.shape[:2]
         encoded = self.encode(images)
         t = self.transition
@@ -223,7 +222,7 @@ class WorldModel(nn.Module):
         head = self._head_loss(prior, next_nc.new_zeros(groups * k), next_nc.flatten(), mispick.flatten(), every)
         predicted = self.predict_head(prior)[:, 0].float().view(groups, k)
         terms = {"sibling_nc": head, "ranking": ranking_loss(predicted, next_nc, kind)}
-        if self.pick_head is not None and root_nc is not None:
+        if self.pick_head is not None:
             gain = self.pick_gain(encoded, actions[:, None, :, :2])[:, 0]  # (G, K)
             terms["sibling_pick_map"] = ((gain - (next_nc - root_nc[:, None])) ** 2).mean()
         return terms
