@@ -3,7 +3,9 @@
 Copies CHECKPOINT's pretrained_model folder to clothflat/pretrained/NAME (planner settings given with
 --planner are written into its config.json, so the shipped model acts as it was evaluated) and writes
 README.md: the dataset recipe, version and sha256, the exact training command and seed, the commit,
-and the result tables of the given evaluation results (one section per bank).
+and the result tables of the given evaluation results (one section per bank); `--earlier CARD --keep LABEL
+...` carries rows measured earlier on the same banks (e.g. the model it replaces, the reference rows) from
+another card's tables into this card's, marked as such.
 
     python scripts/ship_model.py outputs/run/checkpoints/last cpu-small --dataset datasets/generated/small \
         --command "clothflat train ..." --planner stop_gain=0.005 --results "eval bank=a.json,b.json" ...
@@ -42,6 +44,42 @@ def dataset_rows(folder: Path) -> str:
         f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
 
 
+def earlier_rows(card: str, labels: list[str]) -> dict[tuple[str, str], list[str]]:
+    """The rows of `card`'s result tables whose policy label starts with one of `labels`, by (bank, group),
+    each label marked as measured earlier."""
+    rows, bank, group, found = {}, None, None, set()
+    for line in card.splitlines():
+        if line.startswith("## Results: "):
+            bank = line.removeprefix("## Results: ")
+        elif line.startswith("### "):
+            group = line.removeprefix("### ")
+        elif bank and line.startswith("| "):
+            matched = {label for label in labels if line[2:].startswith(label)}
+            if matched:
+                found |= matched
+                label, rest = line[2:].split(" | ", 1)
+                rows.setdefault((bank, group), []).append(f"| {label} (earlier card) | {rest}")
+    for label in labels:
+        if label not in found:
+            raise SystemExit(f"--keep {label!r}: no such row in the --earlier card")
+    return rows
+
+
+def with_kept_rows(table: str, kept: list[str]) -> list[str]:
+    """`table`'s lines with the `kept` rows placed before its do-nothing row (at the end if it has none)."""
+    lines = table.splitlines()
+    at = next((i for i, line in enumerate(lines) if line.startswith("| do nothing")), len(lines))
+    return [*lines[:at], *kept, *lines[at:]]
+
+
+def refuse_unplaced(earlier: dict[tuple[str, str], list[str]], banks: dict[str, list[dict]]) -> None:
+    """Refuse, before anything is written, kept rows whose (bank, group) has no table in the new results."""
+    tables = {(bank, group) for bank, results in banks.items() for group in results[0]["summary"]}
+    if unplaced := sorted(set(earlier) - tables):
+        raise SystemExit(f"--earlier card's rows for {unplaced}: no such (bank, group) table in --results "
+                         f"(banks: {sorted(banks)})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint")
@@ -52,7 +90,13 @@ def main() -> None:
     parser.add_argument("--results", nargs="*", default=[], metavar="BANK=A.json,B.json",
                         help="evaluation results per bank, for the card's tables")
     parser.add_argument("--notes", default="", help="a paragraph for the card")
+    parser.add_argument("--earlier", type=Path, help="a card whose table rows --keep carries over")
+    parser.add_argument("--keep", nargs="*", default=[], metavar="LABEL",
+                        help="label prefixes of the --earlier card's rows to carry over")
     args = parser.parse_args()
+    earlier = earlier_rows(args.earlier.read_text(), args.keep) if args.earlier else {}
+    banks = {bank: load_results(files.split(",")) for bank, _, files in (s.partition("=") for s in args.results)}
+    refuse_unplaced(earlier, banks)
     source = Path(args.checkpoint)
     source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
     config = json.loads((source / "config.json").read_text())
@@ -85,12 +129,10 @@ def main() -> None:
         f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{out.relative_to(SHIPPED_DIR.parent.parent)}\")`, "
         f"`clothflat eval --policy pretrained:{args.name}`, `lerobot-eval --policy.path=<this folder>`.", "",
     ]
-    for spec in args.results:
-        bank, _, files = spec.partition("=")
-        results = load_results(files.split(","))
+    for bank, results in banks.items():
         lines += [f"## Results: {bank}", ""]
         for group in results[0]["summary"]:
-            lines += [f"### {group}", "", markdown_table(results, group), ""]
+            lines += [f"### {group}", "", *with_kept_rows(markdown_table(results, group), earlier.get((bank, group), [])), ""]
     (out / "README.md").write_text("\n".join(lines))
     size = sum(p.stat().st_size for p in out.iterdir())
     if size > MAX_BYTES:

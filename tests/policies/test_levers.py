@@ -133,6 +133,17 @@ def test_pick_map_seeds_cem_at_the_best_cell_on_the_mask(env):
     assert float(samples[:, 0, 2:].std(0).min()) > 0.3  # the place is sampled as before
 
 
+def test_pick_map_without_a_seed_std_leaves_cem_unseeded(env):
+    # pick_seed_std=None: the map is trained but CEM starts from the whole view (separates the seeding's
+    # effect from the map loss's)
+    policy = _policy(pick_map_scale=1.0, pick_seed_std=None, iterations=1).eval()
+    obs, _ = env.reset(seed=3)
+    policy.reset()
+    policy.select_action(observation_to_lerobot(obs))
+    samples, _ = policy.last_plan_trace[0]
+    assert float(samples[:, 0, :2].std(0).min()) > 0.15
+
+
 @pytest.mark.parametrize("bad, match", [
     ({"action_fourier": -1}, "action_fourier=-1"),
     ({"action_local": True, "horizon": 2}, "horizon=2"),

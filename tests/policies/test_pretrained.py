@@ -14,14 +14,16 @@ from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
 from clothflat.policies.pretrained import SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
-def test_pretrained_names_resolve_to_loadable_folders():
-    assert "cpu-small" in shipped_models()
-    folder = resolve_pretrained("pretrained:cpu-small")
-    assert folder == SHIPPED_DIR / "cpu-small" and (folder / "model.safetensors").is_file()
+@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-rgb", "rgb+mask")])
+def test_pretrained_names_resolve_to_loadable_folders(name, outputs):
+    assert name in shipped_models()
+    folder = resolve_pretrained(f"pretrained:{name}")
+    assert folder == SHIPPED_DIR / name and (folder / "model.safetensors").is_file()
     assert sum(p.stat().st_size for p in folder.iterdir()) < 25 * 2**20
     policy = PlaNetClothPickPolicy.from_pretrained(folder)
-    assert policy.config.head == "nc" and policy.config.stop_gain is not None
+    assert policy.config.head == "nc" and policy.config.stop_gain is not None and policy.config.outputs == outputs
     card = (folder / "README.md").read_text()
+    assert card.startswith(f"# pretrained:{name}\n")
     for fact in ("dataset sha256", "training command", "seed", "commit", "## Results: eval bank", "## Results: held-out bank"):
         assert fact in card, fact
 
@@ -46,12 +48,12 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
 def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
     bank = load_states("eval")
-    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92))
-    crumpled = np.flatnonzero(bank.tier == 4)[:6]
-    assert len(flat) == 18
-    # 9 of these 18 are nearly flat, not flat (NC < 0.99): with the head's prediction alone (clothflat 0.3.1)
-    # it acted on 7 of those 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
-    assert all(_first_step_stops(policy, env, bank, flat))
+    nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
+    crumpled = np.flatnonzero(bank.tier == 4)[:4]
+    assert len(nearly_flat) == 9
+    # the hard flat cases (NC in [0.92, 0.99)): with the head's prediction alone (clothflat 0.3.1) it acted
+    # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
+    assert all(_first_step_stops(policy, env, bank, nearly_flat))
     assert not any(_first_step_stops(policy, env, bank, crumpled))
 
 

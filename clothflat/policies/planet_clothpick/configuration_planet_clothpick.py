@@ -57,7 +57,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     Dense pick map (`pick_map_scale` > 0, the loss weight; 0 is off): a 1x1 conv on the encoder's second
     feature map predicts, per cell, the NC change that a pick there led to in the data (trained at each
     transition's pick pixel); when acting, CEM's first iteration samples picks around the best cell on the
-    mask with std `pick_seed_std` instead of from the whole view.
+    mask with std `pick_seed_std` instead of from the whole view (None: the map trains, and shapes the
+    encoder, but CEM starts as without one).
     View ensemble (`views` 1, 2, 4 or 8; 1 is off): the observation is also seen under `views` - 1 of the
     image symmetries that training augments with (half turn, flips, quarter turns), each with its own
     belief; a candidate's score is the mean over views of its score with the action carried into each view,
@@ -125,7 +126,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     stop_gain: float | None = None
     stop_nc: float = 0.9
     stop_mask_scale: float | None = None
-    pick_seed_std: float = 0.2
+    pick_seed_std: float | None = 0.2
     views: int = 1
     view_pessimism: float = 0.0
     seed: int = 0
@@ -142,7 +143,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"planet_clothpick {name}={getattr(self, name)!r}; choose one of {allowed}")
-        self.check_fields(integers={"pick_edge": 0}, positive=("pick_seed_std",),
+        seed_std = () if self.pick_seed_std is None else ("pick_seed_std",)
+        self.check_fields(integers={"pick_edge": 0}, positive=seed_std,
                           fractions=("stop_nc", "large_move_cost", "large_move_nc"),
                           ranges={name: (0, math.inf) for name in ("ranking_scale", "pick_map_scale", "view_pessimism")})
         input_keys, output_keys = expand_keys(self.inputs), expand_keys(self.outputs)

@@ -240,8 +240,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
     # --- planning helpers -----------------------------------------------------------------------
     def seeded_start(self, encoded: Encoded, mask: Tensor | None) -> tuple[Tensor, Tensor] | None:
         """CEM's initial (mean, std) from the dense pick map: the pick at the best cell on the mask (any
-        cell without one) with std `pick_seed_std`, the rest as usual; None without a pick map."""
-        if self.model.pick_head is None:
+        cell without one) with std `pick_seed_std`, the rest as usual; None without a pick map or a seed std."""
+        if self.model.pick_head is None or self.config.pick_seed_std is None:
             return None
         c = self.config
         cells, gains = self.model.pick_gain_cells(encoded)

@@ -1,0 +1,76 @@
+"""scripts/ship_model.py: rows of an earlier card carried into a new card's tables, by bank and group."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "ship_model.py"
+CARD = """# pretrained:old
+
+| | |
+|---|---|
+| training command | `clothflat train ...` |
+
+## Results: eval bank
+
+### tier 0
+
+| policy | eps | NC0 |
+|---|---|---|
+| old model | 20 | 0.97 |
+| reference A | 20 | 0.97 |
+| do nothing (initial NC) | 20 | 0.97 |
+
+### all
+
+| policy | eps | NC0 |
+|---|---|---|
+| old model | 100 | 0.60 |
+| reference A | 100 | 0.60 |
+| do nothing (initial NC) | 100 | 0.60 |
+
+## Results: held-out bank
+
+### all
+
+| policy | eps | NC0 |
+|---|---|---|
+| old model | 100 | 0.61 |
+"""
+
+
+def _ship_model():
+    spec = importlib.util.spec_from_file_location("ship_model", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_earlier_rows_are_kept_by_bank_and_group_and_marked():
+    rows = _ship_model().earlier_rows(CARD, ["old model"])
+    assert rows == {("eval bank", "tier 0"): ["| old model (earlier card) | 20 | 0.97 |"],
+                    ("eval bank", "all"): ["| old model (earlier card) | 100 | 0.60 |"],
+                    ("held-out bank", "all"): ["| old model (earlier card) | 100 | 0.61 |"]}
+    both = _ship_model().earlier_rows(CARD, ["old model", "reference"])
+    assert len(both[("eval bank", "all")]) == 2 and len(both[("held-out bank", "all")]) == 1
+
+
+def test_a_label_the_earlier_card_lacks_is_refused_by_name():
+    with pytest.raises(SystemExit, match="'reference B'"):
+        _ship_model().earlier_rows(CARD, ["old model", "reference B"])
+
+
+def test_kept_rows_go_before_the_do_nothing_row():
+    table = "| policy | eps |\n|---|---|\n| new model | 100 |\n| do nothing (initial NC) | 100 |"
+    lines = _ship_model().with_kept_rows(table, ["| old model (earlier card) | 100 |"])
+    assert [line.split(" | ")[0] for line in lines[2:]] == ["| new model", "| old model (earlier card)", "| do nothing (initial NC)"]
+    assert _ship_model().with_kept_rows("| policy |\n|---|\n| a |", ["| b |"])[-1] == "| b |"
+
+
+def test_kept_rows_of_a_bank_the_new_results_lack_are_refused_by_name():
+    rows = _ship_model().earlier_rows(CARD, ["old model"])
+    new = {"eval bank": [{"summary": {"tier 0": {}, "all": {}}}]}  # no held-out bank
+    with pytest.raises(SystemExit, match="held-out bank"):
+        _ship_model().refuse_unplaced(rows, new)
+    _ship_model().refuse_unplaced(rows, {**new, "held-out bank": [{"summary": {"all": {}}}]})
