@@ -113,10 +113,11 @@ def fit_pose(points: np.ndarray, flat: np.ndarray, max_shift: float = 0.04, weig
     for sign in (1.0, -1.0):
         reflect = np.diag([1.0, sign])
         rot = vt.T @ reflect @ u.T
-        if angle_step > 0:
-            proper = rot @ reflect
+        if angle_step > 0:  # whether rot reflects is its determinant's sign (the SVD's signs decide, not `sign`)
+            kind = np.diag([1.0, np.sign(np.linalg.det(rot))])
+            proper = rot @ kind
             angle = np.round(np.arctan2(proper[1, 0], proper[0, 0]) / angle_step) * angle_step
-            rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]) @ reflect
+            rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]) @ kind
         err = w @ np.sum((mean + (flat - flat_mean) @ rot.T - points) ** 2, axis=1)
         if err < best_err - 1e-12:
             best, best_err = rot, err
