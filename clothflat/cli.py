@@ -50,7 +50,8 @@ def _demo(args: argparse.Namespace) -> None:
     from clothflat.data.recipe import load_recipe
 
     run_demo(out=Path(args.out), recipe=load_recipe(args.recipe), train_steps=args.train_steps,
-             per_tier=args.episodes_per_tier, steps=args.steps, workers=args.workers, seed=args.seed)
+             per_tier=args.episodes_per_tier, steps=args.steps, workers=args.workers, seed=args.seed,
+             planner=key_values(args.planner))
 
 
 def _generate(args: argparse.Namespace) -> None:
@@ -293,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--episodes-per-tier", type=int, default=1)
     demo.add_argument("--steps", type=int, default=10)
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
+                      help="acting settings for both world-model rows (e.g. views=1 population=100)")
     demo.set_defaults(func=_demo)
     return parser
 

@@ -36,8 +36,10 @@ def _stage(name: str, path: Path, done: bool) -> bool:
 
 
 def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = None, per_tier: int = 1,
-             steps: int = 10, workers: int = 2, seed: int = 0) -> list[dict]:
-    """Run (or reuse) every stage under `out`; returns the evaluation results."""
+             steps: int = 10, workers: int = 2, seed: int = 0, planner: dict | None = None) -> list[dict]:
+    """Run (or reuse) every stage under `out`; returns the evaluation results. `planner`: acting settings for
+    both world-model rows (e.g. fewer CEM samples); an evaluation saved with other settings is re-run."""
+    planner = planner or {}
     out = Path(out)
     recipe = recipe or load_recipe("tiny")
     data = out / "dataset"
@@ -54,16 +56,17 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
         cfg.resume = checkpoint.exists()
         train(cfg)
     episodes = per_tier * 5
-    candidates = [(SHIPPED_LABEL, SHIPPED, {}, "shipped"),
-                  ("ClothMaskPick-MPC (cpu-tiny, just trained)", str(checkpoint), {"mask_source": "env"},
+    candidates = [(SHIPPED_LABEL, SHIPPED, planner, "shipped"),
+                  ("ClothMaskPick-MPC (cpu-tiny, just trained)", str(checkpoint), {**planner, "mask_source": "env"},
                    "ClothMaskPick-MPC"),
-                  ("MPC-CEM (cpu-tiny)", str(checkpoint), {"mask_source": "none"}, "MPC-CEM"),
+                  ("MPC-CEM (cpu-tiny)", str(checkpoint), {**planner, "mask_source": "none"}, "MPC-CEM"),
                   *((name, name, {}, name) for name in BASELINES)]  # every table adds the do-nothing row itself
     results = []
     for label, policy, overrides, name in candidates:
         folder = out / "eval" / name
         path = folder / "result.json"
-        if not _stage(f"eval {label}", folder, path.exists()):
+        done = path.exists() and json.loads(path.read_text())["config"]["overrides"] == overrides
+        if not _stage(f"eval {label}", folder, done):
             result = evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
                               overrides=overrides)
             write_result(result, folder)

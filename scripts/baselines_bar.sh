@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The [baselines] table: every baseline trained on the same data at the same budget, two at a time, one core
 # each, then evaluated on the eval bank (20 steps) beside PlaNet-ClothPick (the shipped model, the paper's
-# configuration and [learning]'s best recipe: action-local, listwise ranking over SIBLINGS, acting with the
-# shipped settings), the oracle, random, mask-random and doing nothing, laid side by side by `clothflat report`.
+# configuration and [learning]'s best recipe: action-local, listwise ranking over SIBLINGS, only the cloth mask
+# decoded, a 5-layer head, acting with the shipped settings), the oracle, random, mask-random and doing
+# nothing, laid side by side by `clothflat report`. clothflat's own types train in fp32 on a CPU without native bf16.
 #   scripts/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]
 #     [EPISODES=100: eval states, spread over the tiers] [STOCK_STEPS="tdmpc=6000 bc-act=4000"]
 #     [SIBLINGS=datasets/generated/siblings]
@@ -22,6 +23,8 @@ recipe="$(basename "$data")"
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
+# bf16 autocast (the presets' use_amp) only where the CPU has native bf16: emulated, it is 3.3x slower than fp32
+amp="$(python -c "from clothflat.training.train import native_bf16_cpu; print(str(native_bf16_cpu() is not False).lower())")"
 declare -A steps
 for pair in $stock_steps; do steps[${pair%%=*}]=${pair#*=}; done
 
@@ -34,10 +37,11 @@ train_one() {  # name: a preset policies/NAME-cpu.json (or paper-config, planet-
                           --policy.prior_reward_scale=0.1 --policy.belief=reset --time_budget_s=$((minutes * 60))) ;;
     planet-best) flags+=(--config_path=policies/cpu-small.json --policy.action_local=true --policy.ranking_scale=10
                          --policy.ranking_loss=listwise --siblings_root="$siblings" --sibling_groups=32
-                         --time_budget_s=$((minutes * 60))) ;;
+                         --policy.outputs=mask --policy.head_layers=5 --time_budget_s=$((minutes * 60))) ;;
     tdmpc|bc-act) flags+=(--config_path="policies/$name-cpu.json" --steps="${steps[$name]}") ;;
     *) flags+=(--config_path="policies/$name-cpu.json" --time_budget_s=$((minutes * 60))) ;;
   esac
+  case "$name" in tdmpc|bc-act) ;; *) flags+=(--policy.use_amp="$amp") ;; esac  # stock presets keep LeRobot's default
   clothflat train "${flags[@]}" > "$out/$name.train.log" 2>&1 || echo "training $name failed: see $out/$name.train.log"
 }
 mkdir -p "$out"

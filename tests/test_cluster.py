@@ -13,6 +13,8 @@ from clothflat.data.generate import generate
 from clothflat.data.hub import dataset_digest
 from clothflat.eval.evaluate import evaluate
 
+pytestmark = pytest.mark.xdist_group("ray")  # Ray clusters start one at a time (tests run in two workers)
+
 
 def test_a_local_ray_cluster_binds_to_loopback_only():
     ray = pytest.importorskip("ray")

@@ -5,8 +5,11 @@ import pytest
 from clothflat.demo import SHIPPED_LABEL, run_demo
 
 
+CHEAP = {"views": 2, "population": 100, "iterations": 3}  # the tiny variant plans cheaper (the real demo: 8 x 500 x 10)
+
+
 def test_tiny_demo_runs_every_stage_then_reuses_them(recipe, tmp_path, capsys):
-    results = run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
+    results = run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1, planner=CHEAP)
     labels = [r["label"] for r in results]
     assert labels == [SHIPPED_LABEL, "ClothMaskPick-MPC (cpu-tiny, just trained)", "MPC-CEM (cpu-tiny)", "oracle",
                       "random", "mask-random"]
@@ -17,10 +20,15 @@ def test_tiny_demo_runs_every_stage_then_reuses_them(recipe, tmp_path, capsys):
     assert (tmp_path / "report.png").stat().st_size > 5000 and (tmp_path / "rollout.rrd").stat().st_size > 1000
     first = capsys.readouterr().out
     assert "reusing" not in first
-    run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1)
+    run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1, planner=CHEAP)
     assert capsys.readouterr().out.count("reusing") == 8  # dataset, training, six evaluations
     saved = json.loads((tmp_path / "eval" / "MPC-CEM" / "result.json").read_text())
-    assert saved["config"]["overrides"] == {"mask_source": "none"}
+    assert saved["config"]["overrides"] == {**CHEAP, "mask_source": "none"}
+    shipped = json.loads((tmp_path / "eval" / "shipped" / "result.json").read_text())
+    assert shipped["config"]["overrides"] == CHEAP
+    # other acting settings re-run the three world-model rows and reuse the rest
+    run_demo(tmp_path, recipe=recipe, train_steps=4, per_tier=1, steps=2, workers=1, planner={**CHEAP, "views": 1})
+    assert capsys.readouterr().out.count("reusing") == 5
 
 
 @pytest.mark.slow

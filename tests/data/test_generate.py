@@ -72,6 +72,7 @@ def test_two_local_workers_give_the_same_bytes(dataset, recipe, tmp_path):
     assert dataset_digest(out) == dataset_digest(dataset)
 
 
+@pytest.mark.xdist_group("ray")  # Ray clusters start one at a time (tests run in two workers)
 def test_ray_backend_gives_the_same_bytes(dataset, recipe, tmp_path):
     import ray
 

@@ -32,6 +32,7 @@ def test_result_is_well_formed_per_tier(oracle_result, tmp_path):
     assert json.loads(paths["json"].read_text())["config"]["steps"] == 5
 
 
+@pytest.mark.xdist_group("ray")  # Ray clusters start one at a time (tests run in two workers)
 def test_same_seed_reproduces_exactly_and_ray_agrees(oracle_result):
     again = evaluate("oracle", episodes=5, steps=5, seed=1, workers=2)
     assert [e["nc"] for e in again["episodes"]] == [e["nc"] for e in oracle_result["episodes"]]
