@@ -65,12 +65,12 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     for label, policy, overrides, name in candidates:
         folder = out / "eval" / name
         path = folder / "result.json"
-        done = path.exists() and json.loads(path.read_text())["config"]["overrides"] == overrides
-        if not _stage(f"eval {label}", folder, done):
-            result = evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
-                              overrides=overrides)
-            write_result(result, folder)
-        results.append(json.loads(path.read_text()))
+        result = json.loads(path.read_text()) if path.exists() else None
+        if not _stage(f"eval {label}", folder, result is not None and result["config"]["overrides"] == overrides):
+            write_result(evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
+                                  overrides=overrides), folder)
+            result = json.loads(path.read_text())  # as saved (JSON), the same form as a reused one
+        results.append(result)
     table = "\n\n".join(f"### {g}\n\n{markdown_table(results, g)}" for g in results[0]["summary"])
     (out / "report.md").write_text(table + "\n")
     plot_results(results, out / "report.png")

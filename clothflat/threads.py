@@ -8,8 +8,11 @@ with torch's default against 7 s with one thread each: scripts/bench_eval_thread
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch
 
@@ -60,3 +63,20 @@ def share_cores(workers: int | None = None) -> int | None:
         return None
     torch.set_num_threads(threads)
     return threads
+
+
+@contextmanager
+def worker_pool(workers: int) -> Iterator:
+    """A spawned multiprocessing Pool of `workers` processes, each given its share of the cores
+    (`share_cores`). Closed and joined when the block ends normally, so every worker exits through its own
+    clean-up (a terminated worker leaves its locks, e.g. tqdm's, to the "leaked semaphore" warning at exit);
+    terminated on an error."""
+    pool = mp.get_context("spawn").Pool(workers, initializer=share_cores, initargs=(workers,))
+    try:
+        yield pool
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()

@@ -23,8 +23,7 @@ recipe="$(basename "$data")"
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
-# bf16 autocast (the presets' use_amp) only where the CPU has native bf16: emulated, it is 3.3x slower than fp32
-amp="$(python -c "from clothflat.training.train import native_bf16_cpu; print(str(native_bf16_cpu() is not False).lower())")"
+source "$(dirname "$0")/amp.sh"  # $amp: bf16 autocast only where the CPU has native bf16
 declare -A steps
 for pair in $stock_steps; do steps[${pair%%=*}]=${pair#*=}; done
 

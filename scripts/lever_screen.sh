@@ -20,8 +20,7 @@ for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
 mkdir -p "$out/results"
-# bf16 autocast (the preset's use_amp) only where the CPU has native bf16: emulated, it is 3.3x slower than fp32
-amp="$(python -c "from clothflat.training.train import native_bf16_cpu; print(str(native_bf16_cpu() is not False).lower())")"
+source "$(dirname "$0")/amp.sh"  # $amp: bf16 autocast only where the CPU has native bf16
 recipe="--policy.use_amp=$amp --policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
   --sibling_groups=32"
 declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-only]="--policy.outputs=mask"

@@ -25,7 +25,7 @@ from lerobot.configs.policies import PreTrainedConfig
 import clothflat.policies  # noqa: F401  (registers clothflat's policy types)
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META
-from clothflat.eval.report import load_results, markdown_table
+from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
 from clothflat.policies.pretrained import SHIPPED_DIR
 
 MAX_BYTES = 25 * 2**20
@@ -68,7 +68,7 @@ def earlier_rows(card: str, labels: list[str]) -> dict[tuple[str, str], list[str
 def with_kept_rows(table: str, kept: list[str]) -> list[str]:
     """`table`'s lines with the `kept` rows placed before its do-nothing row (at the end if it has none)."""
     lines = table.splitlines()
-    at = next((i for i, line in enumerate(lines) if line.startswith("| do nothing")), len(lines))
+    at = next((i for i, line in enumerate(lines) if line.startswith(f"| {DO_NOTHING_LABEL} |")), len(lines))
     return [*lines[:at], *kept, *lines[at:]]
 
 

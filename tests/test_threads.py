@@ -1,8 +1,9 @@
 import multiprocessing as mp
 
+import pytest
 import torch
 
-from clothflat.threads import core_share, cores, share_cores
+from clothflat.threads import THREAD_VARIABLES, core_share, cores, share_cores, worker_pool
 
 
 def _threads_after(workers):
@@ -26,3 +27,13 @@ def test_a_worker_gets_its_share_unless_the_user_set_threads(monkeypatch):
     assert share_cores() is None  # outside a Ray task without a worker count: a no-op
     monkeypatch.delenv("OMP_NUM_THREADS")
     assert share_cores() is None
+
+
+def test_worker_pool_shares_the_cores_and_reraises_a_workers_error(monkeypatch):
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)  # the spawned workers inherit this environment
+    with worker_pool(2) as pool:
+        threads = [pool.apply(torch.get_num_threads) for _ in range(2)]
+    assert threads == [core_share(2)] * 2
+    with pytest.raises(ValueError, match="invalid literal"), worker_pool(2) as pool:
+        pool.apply(int, ("not a number",))

@@ -34,7 +34,7 @@ from clothflat.data.recipe import EpisodeSpec, Recipe, parse_recipe
 from clothflat.data.siblings import run_group, sibling_frames
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
-from clothflat.threads import share_cores
+from clothflat.threads import share_cores, worker_pool
 
 PLAN_FILE = "plan.json"
 _worker_env: dict = {}
@@ -215,8 +215,7 @@ class _BarQueue:
 
 
 def _run_local(recipe: Recipe, todo: list[int], shards_dir: Path, workers: int, bar) -> None:
-    ctx = mp.get_context("spawn")
-    with ctx.Manager() as manager, ctx.Pool(workers, initializer=share_cores, initargs=(workers,)) as pool:
+    with mp.get_context("spawn").Manager() as manager, worker_pool(workers) as pool:
         queue = manager.Queue()
         pending = [pool.apply_async(_build_shard_into, (recipe.to_dict(), k, str(shards_dir), queue)) for k in todo]
         while pending:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,7 @@ from clothflat.cluster import init_ray
 from clothflat.env import ClothConfig, load_states
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
-from clothflat.threads import share_cores
+from clothflat.threads import worker_pool
 
 
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
@@ -35,7 +34,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
         remote = ray.remote(run_episodes)
         parts = ray.get([remote.remote(*a) for a in args])
     elif backend == "local" and workers > 1:
-        with mp.get_context("spawn").Pool(len(args), initializer=share_cores, initargs=(len(args),)) as pool:
+        with worker_pool(len(args)) as pool:
             parts = pool.starmap(run_episodes, args)
     elif backend == "local":
         parts = [run_episodes(*args[0])]

@@ -46,6 +46,9 @@ def summarise(episodes: list[dict]) -> dict:
     return out
 
 
+DO_NOTHING_LABEL = "do nothing (initial NC)"  # the reference row every table ends with (before the paper's)
+
+
 def markdown_table(results: list[dict], group: str = "all", paper: bool = False) -> str:
     """One row per result for one group ('all' or 'tier N'), then the do-nothing reference row (the
     initial NC of the first result's episodes), then the paper's rows if asked."""
@@ -63,7 +66,7 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
                      f"{r.get('transition_parameters') or '-'} |")
     start = np.array([e["nc"][0] for e in _group_episodes(results[0], group)])
     still = "".join(f"{start.mean():.2f}±{start.std():.2f} / 0.00±0.00 | " for _ in steps)
-    lines.append(f"| do nothing (initial NC) | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
+    lines.append(f"| {DO_NOTHING_LABEL} | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
     if paper and group == "all":
         for name, reported in PAPER_ROWS.items():
             vals = "".join(f"{nc:.2f} / {ni:.2f} | " for (nc, ni), s in zip(reported, REPORT_STEPS) if s in steps)

@@ -118,6 +118,6 @@ def test_a_generate_run_prints_no_traceback_and_no_library_bars(recipe_file, tmp
                           str(tmp_path / "ds"), "--workers", "2"], capture_output=True, text=True, timeout=600, env=env)
     output = run.stdout + run.stderr
     assert run.returncode == 0, output[-3000:]
-    assert "Traceback" not in output and "torchcodec" not in output
+    assert "Traceback" not in output and "torchcodec" not in output and "leaked semaphore" not in output
     assert "Map:" not in output and "Copy data and videos" not in output  # the libraries' per-shard bars
     assert "generating unit" in output and "wrote 5 episodes" in output  # our own bar and summary

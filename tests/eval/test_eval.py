@@ -1,4 +1,7 @@
 import json
+import os
+import subprocess
+import sys
 
 import pytest
 
@@ -44,6 +47,17 @@ def test_same_seed_reproduces_exactly_and_ray_agrees(oracle_result):
     finally:
         ray.shutdown()
     assert [e["actions"] for e in on_ray["episodes"]] == [e["actions"] for e in oracle_result["episodes"]]
+
+
+def test_an_eval_with_two_workers_exits_without_leaked_semaphores(tmp_path):
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    run = subprocess.run([sys.executable, "-m", "clothflat.cli", "eval", "--policy", "oracle", "--episodes", "2",
+                          "--steps", "1", "--workers", "2", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600, env=env)
+    output = run.stdout + run.stderr
+    assert run.returncode == 0, output[-3000:]
+    assert "leaked semaphore" not in output and "Traceback" not in output  # workers closed and joined
+    assert json.loads((tmp_path / "result.json").read_text())["config"]["episodes"] == 2
 
 
 def test_no_op_row_keeps_the_initial_nc():
