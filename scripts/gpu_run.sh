@@ -6,11 +6,18 @@
 # and doing nothing, and write at most 8 files flat into OUT. One command of at most 10 minutes in all.
 #   scripts/gpu_run.sh [TRAIN_MINUTES=3] [RECIPE=small] [TRAIN FLAGS...]
 # OUT ($OUT where the device tool sets it, else outputs/gpu-run) receives report.md, bench.json, run.log,
-# train_log.jsonl and result-<label>.json for the four rows. Everything else stays in WORK.
+# train_log.jsonl (lerobot_train.log for a stock preset) and result-<label>.json for each row (four by default;
+# more than two ROWS go past the device's 8 returned files). Everything else stays in WORK.
 # Environment (defaults in brackets):
 #   GEN_EPISODES [500]    generate at most this many episodes: a larger recipe's groups are scaled down
 #   DATASET               use this generated dataset instead of generating (one that travels, say)
-#   CONFIG [policies/cpu-small.json]   the training preset; TRAIN FLAGS override it
+#   CONFIG [policies/cpu-small.json]   the training preset; TRAIN FLAGS override it. A baseline's preset
+#                         (policies/<name>.json, the authors' sizes) trains that baseline
+#   ROWS ["ClothMaskPick-MPC:mask_source=env MPC-CEM:mask_source=none"]   the trained model's evaluation rows,
+#                         LABEL:PLANNER each (PLANNER: KEY=VALUE,KEY=VALUE or empty), e.g. for Dreamer
+#                         "Dreamer-N: Dreamer-N-CMP:controller=cem"; the oracle and doing nothing are always rows
+#   STEPS                 train this many updates instead of the time budget (stock LeRobot presets, TD-MPC
+#                         and BC-ACT, take only this: lerobot-train has no time budget)
 #   EVAL_EPISODES [all]   bank states per evaluation; EVAL_STEPS [20]; EVAL_WORKERS [nproc/4 per row]
 #   BENCH [1]             0 skips the measurements; BENCH_BATCH x BENCH_LEN [50 x 50] bf16 updates,
 #                         BENCH_UPDATES [5]; planner BENCH_POP x BENCH_ITERS [5000 x 100], BENCH_REPEATS [2]
@@ -155,21 +162,30 @@ fi
 deadline="${DEADLINE_S:-560}"; reserve="${EVAL_RESERVE_S:-150}"
 budget=$(( minutes * 60 )); left=$(( deadline - reserve - ($(date +%s) - began) ))
 [ "$budget" -le "$left" ] || budget=$(( left > 30 ? left : 30 ))
-stage "train ${CONFIG:-policies/cpu-small.json} on $device for $budget s"
 train="$work/train"
+length=(--time_budget_s="$budget"); [ -n "${STEPS:-}" ] && length=(--steps="$STEPS")
+stage "train ${CONFIG:-policies/cpu-small.json} on $device for ${length[*]}"
 cf train --config_path="${CONFIG:-policies/cpu-small.json}" --dataset.root="$data" --output_dir="$train" \
-  --policy.device="$device" --time_budget_s="$budget" \
+  --policy.device="$device" "${length[@]}" \
   $( [ -e "$train/checkpoints/last" ] && echo --resume=true ) "$@"
 ckpt="$train/checkpoints/last"
-cp "$train/train_log.jsonl" "$out/train_log.jsonl"
+log="$out/train_log.jsonl"; [ -f "$train/train_log.jsonl" ] || log="$out/lerobot_train.log"  # a stock preset's
+cp "$train/$(basename "$log")" "$log"
 
-stage "evaluate (4 rows at once)"
-per=$(( cores / 4 > 0 ? cores / 4 : 1 )); workers="${EVAL_WORKERS:-$per}"
+specs=()
+for row in ${ROWS:-ClothMaskPick-MPC:mask_source=env MPC-CEM:mask_source=none}; do
+  planner=""; [[ "$row" == *:* ]] && planner="${row#*:}"  # LABEL alone: no planner options
+  specs+=("${row%%:*}|$ckpt|$planner")
+done
+specs+=("oracle|oracle|" "no-op|no-op|")
+stage "evaluate (${#specs[@]} rows at once)"
+per=$(( cores / ${#specs[@]} > 0 ? cores / ${#specs[@]} : 1 )); workers="${EVAL_WORKERS:-$per}"
 episodes=(); [ -n "${EVAL_EPISODES:-}" ] && episodes=(--episodes "$EVAL_EPISODES")
 pids=()
-for spec in "ClothMaskPick-MPC|$ckpt|mask_source=env" "MPC-CEM|$ckpt|mask_source=none" "oracle|oracle|" "no-op|no-op|"; do
+for spec in "${specs[@]}"; do
   IFS='|' read -r label policy planner <<< "$spec"
-  extra=(); [ -n "$planner" ] && extra=(--device "$device" --planner "$planner")
+  extra=(); [ "$policy" = "$ckpt" ] && extra=(--device "$device")
+  [ -n "$planner" ] && extra+=(--planner ${planner//,/ })
   OMP_NUM_THREADS=2 cf eval --policy "$policy" --label "$label" --steps "${EVAL_STEPS:-20}" "${episodes[@]}" \
     --workers "$workers" --out "$work/results/$label" "${extra[@]}" > "$work/eval-$label.log" 2>&1 &
   pids+=("$!:$label")
@@ -191,7 +207,7 @@ cf report "$work"/results/*/result.json --paper --out "$work/report" > /dev/null
   echo
   echo "- device: $device ($(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || echo no GPU)), $cores cores"
   echo "- data: $data ($( [ -n "${DATASET:-}" ] && echo given || echo "generated from $recipe, at most ${GEN_EPISODES:-500} episodes"))"
-  echo "- training: ${CONFIG:-policies/cpu-small.json} $*, budget $budget s; last log line: $(tail -1 "$out/train_log.jsonl")"
+  echo "- training: ${CONFIG:-policies/cpu-small.json} $*, budget $budget s; last log line: $(tail -1 "$log")"
   echo "- evaluation: ${EVAL_EPISODES:-all} bank states, ${EVAL_STEPS:-20} steps, $workers workers per row"
   [ -f "$out/bench.json" ] && { echo "- measurements:"; echo; echo '```json'; cat "$out/bench.json"; echo; echo '```'; }
   echo

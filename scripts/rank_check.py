@@ -3,10 +3,11 @@
 For eval-bank states of the given tiers, draws candidate pick-and-places (mask-random and small-drag
 ones in turn, so picks lie on the cloth, and the oracle's action), simulates every candidate from the same
 state for its true paper reward and NC change, and compares the model's one-step predictions (reset
-belief): the planner's score against the true reward, and the head's output (next NC, or the reward)
-against the true NC change, by Spearman correlation within each state, and the true reward and NC change
-of the model's favourite (by the paper's reward, and by the expected NC gain of `planner_objective=gain`)
-against the mean and the best candidate, and the true NC change of the action its own CEM plans there. Prints one row per checkpoint; a
+belief) by Spearman correlation within each state: the planner's score against the true reward, and the
+head's output (next NC, or the reward) and the expected NC gain (the objective of
+`planner_objective=gain`) against the true NC change. It also gives the true reward and NC change of the
+model's favourites (by the paper's reward and by the expected gain) against the mean and the best
+candidate, and the true NC change of the action its own CEM plans there. Prints one row per checkpoint; a
 checkpoint spec `A+B` is an ensemble, scored by the mean (or, with `--ensemble min`, the minimum) of its
 members' scores and heads.
 
@@ -70,10 +71,10 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     return score, heads[..., 0].mean(0).numpy(), gain.numpy()
 
 
-def signed(values: list[float]) -> str:
-    """The mean with its sign, or '-' where it is undefined (NaN: a reward head, an ensemble)."""
+def mean_cell(values: list[float], sign: bool = True) -> str:
+    """The mean (with its sign), or '-' where it is undefined (NaN: a reward head, an ensemble)."""
     mean = float(np.mean(values))
-    return f"{mean:+.3f}" if np.isfinite(mean) else "-"
+    return (f"{mean:+.3f}" if sign else f"{mean:.3f}") if np.isfinite(mean) else "-"
 
 
 def planned_change(env: ClothFlattenEnv, state: dict, actors: list, obs: dict, info: dict) -> float:
@@ -114,7 +115,7 @@ def main() -> None:
     loaded = {path: make_actor(path, args.seed, **overrides) for spec in args.checkpoints for path in spec.split("+")}
     actors = [[loaded[path] for path in spec.split("+")] for spec in args.checkpoints]
     rows = {path: {"rho_reward": [], "rho_change": [], "reward": [], "change": [], "gain_change": [],
-                   "planned": []} for path in args.checkpoints}
+                   "rho_gain": [], "planned": []} for path in args.checkpoints}
     reference = {"mean": [], "best": [], "oracle": []}
     for k, index in enumerate(tqdm(states, desc="states", unit="state")):
         obs, info = env.reset(options={"state": bank[index]})
@@ -130,7 +131,9 @@ def main() -> None:
             score, head, gain = predict_spec(actor, obs, candidates, args.ensemble)
             favourite = int(np.argmax(score))
             row = rows[path]
-            row["gain_change"].append(change[int(np.argmax(gain))] if np.isfinite(gain).all() else np.nan)
+            has_gain = np.isfinite(gain).all()
+            row["gain_change"].append(change[int(np.argmax(gain))] if has_gain else np.nan)
+            row["rho_gain"].append(spearman(gain, change) if has_gain else np.nan)
             row["rho_reward"].append(spearman(score, reward)), row["rho_change"].append(spearman(head, change))
             row["reward"].append(reward[favourite]), row["change"].append(change[favourite])
             row["planned"].append(planned_change(env, bank[index], actor, obs, info) if len(actor) == 1 else np.nan)
@@ -138,11 +141,11 @@ def main() -> None:
     table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
               f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
     table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
-               f"{np.mean(r['change']):+.3f}", signed(r["gain_change"]), signed(r["planned"]))
-              for p, r in rows.items()]
-    table = [row if len(row) == 7 else (*row, "-", "-") for row in table]
+               f"{np.mean(r['change']):+.3f}", mean_cell(r["rho_gain"], sign=False), mean_cell(r["gain_change"]),
+               mean_cell(r["planned"])) for p, r in rows.items()]
+    table = [row if len(row) == 8 else (*row, "-", "-", "-") for row in table]
     print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
-                 "true ΔNC of pick", "true ΔNC of gain pick", "true ΔNC of CEM's plan"], table)
+                 "true ΔNC of pick", "Spearman gain~ΔNC", "true ΔNC of gain pick", "true ΔNC of CEM's plan"], table)
 
 
 if __name__ == "__main__":
