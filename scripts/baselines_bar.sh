@@ -19,7 +19,7 @@ source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 recipe="$(basename "$data")"
 [ -f "$data/meta/clothflat.json" ] || clothflat generate "$recipe" --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate siblings --out "$siblings" --workers 2 --resume
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done

@@ -5,11 +5,12 @@
 # mask-random, the oracle and doing nothing, and lay them side by side.
 #   scripts/cpu_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
+# A missing dataset folder is generated from the recipe its name gives (datasets/<name>.yaml).
 set -euo pipefail
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
-[ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
+[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
 
 for head in reward nc; do
   run="$out/cpu-small-$head"

@@ -10,6 +10,7 @@
 #   scripts/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
 #     [SIBLINGS=datasets/generated/siblings]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
+# A missing dataset folder is generated from the recipe its name gives (datasets/<name>.yaml).
 set -euo pipefail
 minutes="${1:-55}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/levers}"
 siblings="${4:-datasets/generated/siblings}"
@@ -17,8 +18,8 @@ source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
 heldout="$out/heldout-s2026.npz"
 stop="stop_gain=0.005 stop_nc=0.9"
-[ -f "$data/meta/clothflat.json" ] || clothflat generate small --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate siblings --out "$siblings" --workers 2 --resume
+[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
 mkdir -p "$out"
 [ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 

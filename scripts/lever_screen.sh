@@ -7,15 +7,22 @@
 # a CPU without native bf16 (clothflat.training.train.native_bf16_cpu), else with the preset's bf16 autocast.
 #   scripts/lever_screen.sh [MINUTES=22] [DATA=datasets/generated/screen] [SIBLINGS=datasets/generated/screen-siblings]
 #     [OUT=outputs/screen] [EPISODES=50]
+#   RUNS="mask-only-head5 head5" picks rows (default: the four above; head5 alone is the deeper head with RGB and
+#   the mask decoded), to give the full budget to the few that matter.
 # A screen ranks levers on small data at a short budget; the bar is judged at the full budget.
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
+# A missing dataset folder is generated from the recipe its name gives (datasets/<name>.yaml).
 set -euo pipefail
 minutes="${1:-22}"; data="${2:-datasets/generated/screen}"; siblings="${3:-datasets/generated/screen-siblings}"
 out="${4:-outputs/screen}"; episodes="${5:-50}"
+declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-only]="--policy.outputs=mask"
+  [mask-only-head5]="--policy.outputs=mask --policy.head_layers=5" [head5]="--policy.head_layers=5")
+read -ra runs <<< "${RUNS:-recipe pick-map mask-only mask-only-head5}"
+for run in "${runs[@]}"; do [ -n "${lever[$run]+set}" ] || { echo "RUNS: unknown row '$run' (known: ${!lever[*]})" >&2; exit 2; }; done
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
-[ -f "$data/meta/clothflat.json" ] || clothflat generate screen --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate screen-siblings --out "$siblings" --workers 2 --resume
+[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
+[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
@@ -23,9 +30,6 @@ mkdir -p "$out/results"
 source "$(dirname "$0")/amp.sh"  # $amp: bf16 autocast only where the CPU has native bf16
 recipe="--policy.use_amp=$amp --policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
   --sibling_groups=32"
-declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-only]="--policy.outputs=mask"
-  [mask-only-head5]="--policy.outputs=mask --policy.head_layers=5")
-runs=(recipe pick-map mask-only mask-only-head5)
 for run in "${runs[@]}"; do
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   [ -e "$out/$run/checkpoints/last" ] || clothflat train --config_path=policies/cpu-small.json \
