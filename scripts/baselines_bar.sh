@@ -12,7 +12,14 @@
 # measured rates to about an hour on one core of this machine. Dreamer and SLAC are evaluated twice: with their
 # actor and with ClothMaskPick-MPC on their latent model (controller=cem). Each stage is skipped when its
 # output exists, so a rerun (or a later session) continues where an earlier one stopped.
+# SYSTEMS="planet-best tdmpc" trains and evaluates only the systems named (the scripted rows and the shipped
+# model are always evaluated), so that the table can be made a few rows per session.
 set -euo pipefail
+all_systems="planet-best paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act"
+read -ra systems <<< "${SYSTEMS:-$all_systems}"
+for name in "${systems[@]}"; do
+  [[ " $all_systems " == *" $name "* ]] || { echo "SYSTEMS: unknown system '$name' (known: $all_systems)" >&2; exit 2; }
+done
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/baselines}"; episodes="${4:-100}"
 stock_steps="${5:-tdmpc=6000 bc-act=4000}"; siblings="${6:-datasets/generated/siblings}"
 source "$(dirname "$0")/venv.sh"
@@ -44,7 +51,7 @@ train_one() {  # name: a preset policies/NAME-cpu.json (or paper-config, planet-
   clothflat train "${flags[@]}" > "$out/$name.train.log" 2>&1 || echo "training $name failed: see $out/$name.train.log"
 }
 mkdir -p "$out"
-for name in planet-best paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act; do
+for name in "${systems[@]}"; do
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   train_one "$name" &
 done
@@ -81,6 +88,9 @@ jobs_list=(
 )  # every table also carries the do-nothing row (the initial NC)
 for spec in "${jobs_list[@]}"; do
   IFS='|' read -r label policy planner <<< "$spec"
+  case "$policy" in "$out"/*)  # a trained system's row: only for the systems selected
+    name="${policy#"$out"/}"; [[ " ${systems[*]} " == *" ${name%%/*} "* ]] || continue ;;
+  esac
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
   evaluate "$label" "$policy" "$planner" &
 done
