@@ -24,9 +24,8 @@ minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/bas
 stock_steps="${5:-tdmpc=6000 bc-act=4000}"; siblings="${6:-datasets/generated/siblings}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
-recipe="$(basename "$data")"
-[ -f "$data/meta/clothflat.json" ] || clothflat generate "$recipe" --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
+source "$(dirname "$0")/datasets.sh"
+ensure_datasets "$data" "$siblings"
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done

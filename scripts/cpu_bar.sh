@@ -10,7 +10,8 @@ set -euo pipefail
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
-[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
+source "$(dirname "$0")/datasets.sh"
+ensure_datasets "$data"
 
 for head in reward nc; do
   run="$out/cpu-small-$head"

@@ -18,8 +18,8 @@ source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
 heldout="$out/heldout-s2026.npz"
 stop="stop_gain=0.005 stop_nc=0.9"
-[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
+source "$(dirname "$0")/datasets.sh"
+ensure_datasets "$data" "$siblings"
 mkdir -p "$out"
 [ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 

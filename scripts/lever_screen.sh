@@ -21,8 +21,8 @@ read -ra runs <<< "${RUNS:-recipe pick-map mask-only mask-only-head5}"
 for run in "${runs[@]}"; do [ -n "${lever[$run]+set}" ] || { echo "RUNS: unknown row '$run' (known: ${!lever[*]})" >&2; exit 2; }; done
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
-[ -f "$data/meta/clothflat.json" ] || clothflat generate "$(basename "$data")" --out "$data" --workers 2 --resume
-[ -f "$siblings/meta/clothflat.json" ] || clothflat generate "$(basename "$siblings")" --out "$siblings" --workers 2 --resume
+source "$(dirname "$0")/datasets.sh"
+ensure_datasets "$data" "$siblings"
 for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
   python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
 done
