@@ -13,7 +13,8 @@
 # actor and with ClothMaskPick-MPC on their latent model (controller=cem). Each stage is skipped when its
 # output exists, so a rerun (or a later session) continues where an earlier one stopped.
 # SYSTEMS="planet-best tdmpc" trains and evaluates only the systems named (the scripted rows and the shipped
-# model are always evaluated), so that the table can be made a few rows per session.
+# model are always evaluated), so that the table can be made a few rows per session. AMP=false trains
+# clothflat's own types in fp32 where bf16 would be the default (scripts/amp.sh).
 set -euo pipefail
 all_systems="planet-best paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act"
 read -ra systems <<< "${SYSTEMS:-$all_systems}"

@@ -315,3 +315,13 @@ def test_native_bf16_reads_the_cpu_flags(tmp_path):
         cpuinfo.write_text(text)
         assert native_bf16_cpu(cpuinfo) is expected
     assert native_bf16_cpu(tmp_path / "missing") is None
+
+
+def test_amp_script_takes_an_override_and_refuses_a_bad_one():
+    def amp(value):
+        return subprocess.run(["bash", "-c", 'source scripts/amp.sh && echo "amp=$amp"'],
+                              env={**os.environ, "AMP": value}, capture_output=True, text=True)
+
+    assert [amp(v).stdout.strip() for v in ("true", "false")] == ["amp=true", "amp=false"]
+    bad = amp("maybe")
+    assert bad.returncode == 2 and "AMP: 'maybe'" in bad.stderr and "amp=" not in bad.stdout
