@@ -7,7 +7,8 @@ belief) by Spearman correlation within each state: the planner's score against t
 head's output (next NC, or the reward) and the expected NC gain (the objective of
 `planner_objective=gain`) against the true NC change. It also gives the true reward and NC change of the
 model's favourites (by the paper's reward and by the expected gain) against the mean and the best
-candidate, and the true NC change of the action its own CEM plans there. Prints one row per checkpoint; a
+candidate, and the true NC change of the action its own CEM plans there; the head's Spearman and the gain
+pick's NC change carry ± their standard error over states. Prints one row per checkpoint; a
 checkpoint spec `A+B` is an ensemble, scored by the mean (or, with `--ensemble min`, the minimum) of its
 members' scores and heads.
 
@@ -71,10 +72,15 @@ def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.n
     return score, heads[..., 0].mean(0).numpy(), gain.numpy()
 
 
-def mean_cell(values: list[float], sign: bool = True) -> str:
-    """The mean (with its sign), or '-' where it is undefined (NaN: a reward head, an ensemble)."""
-    mean = float(np.mean(values))
-    return (f"{mean:+.3f}" if sign else f"{mean:.3f}") if np.isfinite(mean) else "-"
+def mean_cell(values: list[float], sign: bool = True, se: bool = False) -> str:
+    """The mean (with its sign; with `se`, ± its standard error over states, which says how far two
+    checkpoints' means may differ by chance), or '-' where it is undefined (NaN: a reward head, an ensemble)."""
+    values = np.asarray(values, dtype=np.float64)
+    mean = float(values.mean())
+    if not np.isfinite(mean):
+        return "-"
+    text = f"{mean:+.3f}" if sign else f"{mean:.3f}"
+    return f"{text} ± {values.std(ddof=1) / np.sqrt(len(values)):.3f}" if se and len(values) > 1 else text
 
 
 def planned_change(env: ClothFlattenEnv, state: dict, actors: list, obs: dict, info: dict) -> float:
@@ -140,8 +146,9 @@ def main() -> None:
     print(f"{len(states)} states (tiers {args.tiers}), {args.candidates} candidates + the oracle's each")
     table = [(f"({name} candidate)", "-", "-", f"{np.mean([v[0] for v in values]):.3f}",
               f"{np.mean([v[1] for v in values]):+.3f}") for name, values in reference.items()]
-    table += [(p, f"{np.mean(r['rho_reward']):.3f}", f"{np.mean(r['rho_change']):.3f}", f"{np.mean(r['reward']):.3f}",
-               f"{np.mean(r['change']):+.3f}", mean_cell(r["rho_gain"], sign=False), mean_cell(r["gain_change"]),
+    table += [(p, f"{np.mean(r['rho_reward']):.3f}",
+               mean_cell(r["rho_change"], sign=False, se=True), f"{np.mean(r['reward']):.3f}",
+               f"{np.mean(r['change']):+.3f}", mean_cell(r["rho_gain"], sign=False), mean_cell(r["gain_change"], se=True),
                mean_cell(r["planned"])) for p, r in rows.items()]
     table = [row if len(row) == 8 else (*row, "-", "-", "-") for row in table]
     print_table(["checkpoint", "Spearman score~reward", "Spearman head~ΔNC", "true reward of pick",
