@@ -14,7 +14,8 @@ from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
 from clothflat.policies.pretrained import SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
-@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-rgb", "rgb+mask")])
+@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-rgb", "rgb+mask"),
+                                           ("cpu-small-60min", "mask")])
 def test_pretrained_names_resolve_to_loadable_folders(name, outputs):
     assert name in shipped_models()
     folder = resolve_pretrained(f"pretrained:{name}")
