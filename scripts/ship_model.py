@@ -20,7 +20,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import torch
 from lerobot.configs.policies import PreTrainedConfig
+from safetensors.torch import load_file, save_file
 
 import clothflat.policies  # noqa: F401  (registers clothflat's policy types)
 from clothflat.data.hub import dataset_digest
@@ -29,6 +31,7 @@ from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
 from clothflat.policies.pretrained import SHIPPED_DIR
 
 MAX_BYTES = 25 * 2**20
+HALF_NOTE = "float16 (cast to float32 on loading; the results below were measured on these weights)"
 
 
 def dataset_rows(folder: Path) -> str:
@@ -42,6 +45,13 @@ def dataset_rows(folder: Path) -> str:
         f"| physics of the data | timestep {cloth['timestep']} s, {cloth['solver_iterations']} solver iterations, "
         f"noslip {cloth['noslip_iterations']} (`cloth_config` in `meta/clothflat.json`) |",
         f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
+
+
+def half_precision(weights: Path) -> None:
+    """Rewrite a safetensors file with its float32 tensors stored as float16 (half the bytes; loading casts
+    them back to the model's float32). Planning is chaotic, so the results must be measured on these weights."""
+    tensors = load_file(weights)
+    save_file({k: v.half() if v.dtype == torch.float32 else v for k, v in tensors.items()}, weights)
 
 
 def earlier_rows(card: str, labels: list[str]) -> dict[tuple[str, str], list[str]]:
@@ -90,6 +100,8 @@ def main() -> None:
     parser.add_argument("--results", nargs="*", default=[], metavar="BANK=A.json,B.json",
                         help="evaluation results per bank, for the card's tables")
     parser.add_argument("--notes", default="", help="a paragraph for the card")
+    parser.add_argument("--half", action="store_true",
+                        help="store the weights as float16 (evaluate the shipped folder: results change)")
     parser.add_argument("--earlier", type=Path, help="a card whose table rows --keep carries over")
     parser.add_argument("--keep", nargs="*", default=[], metavar="LABEL",
                         help="label prefixes of the --earlier card's rows to carry over")
@@ -111,6 +123,8 @@ def main() -> None:
         shutil.rmtree(out)
     shutil.copytree(source, out, ignore=shutil.ignore_patterns("train_config.json"))
     (out / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+    if args.half:
+        half_precision(out / "model.safetensors")
     train_config = json.loads((source / "train_config.json").read_text())
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     step = json.loads((source.parent / "training_state" / "training_step.json").read_text())["step"] \
@@ -125,6 +139,7 @@ def main() -> None:
         f"| updates | {step} |",
         f"| commit (shipped from) | `{commit}` |",
         f"| acting settings | {', '.join(args.planner) or 'as trained'} |",
+        f"| weights | {HALF_NOTE if args.half else 'float32, as trained'} |",
         "", args.notes, "",
         f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{out.relative_to(SHIPPED_DIR.parent.parent)}\")`, "
         f"`clothflat eval --policy pretrained:{args.name}`, `lerobot-eval --policy.path=<this folder>`.", "",

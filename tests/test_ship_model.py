@@ -74,3 +74,21 @@ def test_kept_rows_of_a_bank_the_new_results_lack_are_refused_by_name():
     with pytest.raises(SystemExit, match="held-out bank"):
         _ship_model().refuse_unplaced(rows, new)
     _ship_model().refuse_unplaced(rows, {**new, "held-out bank": [{"summary": {"all": {}}}]})
+
+
+def test_half_precision_halves_the_weights_and_loads_back_rounded(tmp_path):
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    weights = tmp_path / "model.safetensors"
+    original = {"w": torch.randn(64, 64), "steps": torch.arange(3)}
+    save_file(original, weights)
+    before = weights.stat().st_size
+    _ship_model().half_precision(weights)
+    half = load_file(weights)
+    assert half["w"].dtype == torch.float16 and half["steps"].dtype == torch.int64
+    assert torch.equal(half["w"].float(), original["w"].half().float()) and torch.equal(half["steps"], original["steps"])
+    assert weights.stat().st_size < 0.6 * before
+    model = torch.nn.Linear(64, 64, bias=False)
+    model.load_state_dict({"weight": half["w"]})  # a float32 module takes the float16 tensor, cast
+    assert model.weight.dtype == torch.float32 and torch.equal(model.weight, half["w"].float())
