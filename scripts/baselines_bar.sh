@@ -27,9 +27,7 @@ source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 source "$(dirname "$0")/datasets.sh"
 ensure_datasets "$data" "$siblings"
-for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
-  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
-done
+cache_datasets "$data" "$siblings"
 source "$(dirname "$0")/amp.sh"  # $amp: bf16 autocast only where the CPU has native bf16
 declare -A steps
 for pair in $stock_steps; do steps[${pair%%=*}]=${pair#*=}; done

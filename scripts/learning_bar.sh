@@ -23,9 +23,7 @@ ensure_datasets "$data" "$siblings"
 mkdir -p "$out"
 [ -f "$heldout" ] || clothflat states build --seed 2026 --count 1000 --eval-count 100 --out "$heldout"
 
-for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
-  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
-done
+cache_datasets "$data" "$siblings"
 declare -A lever=([cpu-small]="" [cpu-small-local]="--policy.action_local=true"
   [paper-config]="--policy.head=reward --policy.reward_scale=1.0 --policy.prior_reward_scale=0.1 --policy.belief=reset"
   [local-rank]="--policy.action_local=true --policy.ranking_scale=10 --max_episodes=1000 --siblings_root=$siblings

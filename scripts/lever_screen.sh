@@ -23,9 +23,7 @@ source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 source "$(dirname "$0")/datasets.sh"
 ensure_datasets "$data" "$siblings"
-for dataset in "$data" "$siblings"; do  # decoded once, not by two runs at once
-  python -c "from clothflat.data.cache import build_cache; build_cache('$dataset')"
-done
+cache_datasets "$data" "$siblings"
 mkdir -p "$out/results"
 source "$(dirname "$0")/amp.sh"  # $amp: bf16 autocast only where the CPU has native bf16
 recipe="--policy.use_amp=$amp --policy.action_local=true --policy.ranking_scale=10 --policy.ranking_loss=listwise --siblings_root=$siblings
