@@ -7,6 +7,8 @@ from pathlib import Path
 
 PREFIX = "pretrained:"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+# names that shipped earlier under another name: old name -> (new name, the version that renamed it)
+RENAMED = {"cpu-small-60min": ("cpu-small", "0.6.0")}
 
 
 def shipped_models() -> list[str]:
@@ -27,7 +29,8 @@ def resolve_pretrained(spec: str) -> Path:
         raise ValueError(f"{spec!r} is not a pretrained name: use {PREFIX}NAME")
     name = str(spec)[len(PREFIX):]
     if name not in shipped_models():
-        raise ValueError(f"no shipped model named {name!r}; shipped: {', '.join(shipped_models()) or 'none'}")
+        renamed = f" (renamed {PREFIX}{RENAMED[name][0]} in clothflat {RENAMED[name][1]})" if name in RENAMED else ""
+        raise ValueError(f"no shipped model named {name!r}{renamed}; shipped: {', '.join(shipped_models()) or 'none'}")
     return SHIPPED_DIR / name
 
 

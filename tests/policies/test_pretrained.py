@@ -11,11 +11,11 @@ from clothflat.env import load_states
 from clothflat.env.coverage import mask_nc_scale
 from clothflat.env.states import mask_readings
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
-from clothflat.policies.pretrained import SHIPPED_DIR, resolve_pretrained, shipped_models
+from clothflat.policies.pretrained import RENAMED, SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
 @pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-rgb", "rgb+mask"),
-                                           ("cpu-small-60min", "mask")])
+                                           ("cpu-small-screen", "mask")])
 def test_pretrained_names_resolve_to_loadable_folders(name, outputs):
     assert name in shipped_models()
     folder = resolve_pretrained(f"pretrained:{name}")
@@ -34,6 +34,12 @@ def test_unknown_pretrained_name_is_refused_with_the_list(capsys):
         resolve_pretrained("pretrained:nope")
     assert main(["eval", "--policy", "pretrained:nope", "--out", "unused"]) == 2
     assert "no shipped model named 'nope'" in capsys.readouterr().err
+
+
+def test_a_renamed_pretrained_name_is_refused_with_its_new_name():
+    with pytest.raises(ValueError, match=r"'cpu-small-60min' \(renamed pretrained:cpu-small in clothflat 0.6.0\)"):
+        resolve_pretrained("pretrained:cpu-small-60min")
+    assert RENAMED["cpu-small-60min"][0] in shipped_models()
 
 
 def _first_step_stops(policy, env, bank, indices) -> list[bool]:
