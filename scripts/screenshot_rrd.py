@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import base64
+import itertools
 import json
 import os
 import re
+import select
 import shutil
 import signal
 import subprocess
@@ -31,12 +33,13 @@ HOST = "127.0.0.1"
 def viewer_url(process: subprocess.Popen, timeout: float = 60.0) -> str:
     """The web viewer's address with the recording's stream in it, from what `rerun --web-viewer` prints
     ("... connect at http://HOST:PORT?url=rerun%2Bhttp..."), pointed at HOST rather than localhost."""
-    began = time.monotonic()
-    for line in process.stdout:
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0 and select.select([process.stdout], [], [], left)[0]:
+        line = process.stdout.readline()
+        if not line:  # rerun exited
+            break
         if match := re.search(r"https?://\S+\?url=\S+", line):
             return match.group(0).replace("localhost", HOST)
-        if time.monotonic() - began > timeout:
-            break
     raise SystemExit(f"rerun printed no viewer address within {timeout:.0f} s")
 
 
@@ -57,7 +60,7 @@ def page_socket(port: int, timeout: float = 30.0) -> str:
 
 async def capture(socket: str, url: str, wait: float, out: Path) -> None:
     async with websockets.connect(socket, max_size=2**28) as ws:
-        calls = iter(range(1, 1 << 30))
+        calls = itertools.count(1)
 
         async def call(method: str, **params) -> dict:
             ident = next(calls)
@@ -65,7 +68,9 @@ async def capture(socket: str, url: str, wait: float, out: Path) -> None:
             while True:
                 reply = json.loads(await ws.recv())
                 if reply.get("id") == ident:
-                    return reply.get("result", {})
+                    if "error" in reply:
+                        raise SystemExit(f"DevTools {method}: {reply['error']}")
+                    return reply["result"]
 
         await call("Page.navigate", url=url)
         await asyncio.sleep(wait)
@@ -88,6 +93,8 @@ def main() -> None:
         raise SystemExit(f"{args.chromium!r} not found (Debian: apt-get install chromium)")
     if not re.fullmatch(r"\d+x\d+", args.size):
         raise SystemExit(f"--size {args.size!r}: expected WIDTHxHEIGHT, e.g. 1600x1000")
+    if not re.fullmatch(r"\d+,\d+,\d+", args.ports):
+        raise SystemExit(f"--ports {args.ports!r}: expected three ports WEB,GRPC,DEVTOOLS, e.g. 9090,9876,9222")
     web, grpc, devtools = (int(p) for p in args.ports.split(","))
     rerun = Path(sys.executable).with_name("rerun")
     server = subprocess.Popen([str(rerun), "--web-viewer", "--bind", HOST, "--web-viewer-port", str(web),
