@@ -27,10 +27,10 @@ def resolve_pretrained(spec: str) -> Path:
     --policy.path` load; an unknown name is refused with the list of shipped names."""
     if not is_pretrained(spec):
         raise ValueError(f"{spec!r} is not a pretrained name: use {PREFIX}NAME")
-    name = str(spec)[len(PREFIX):]
-    if name not in shipped_models():
+    name, shipped = str(spec)[len(PREFIX):], shipped_models()
+    if name not in shipped:
         renamed = f" (renamed {PREFIX}{RENAMED[name][0]} in clothflat {RENAMED[name][1]})" if name in RENAMED else ""
-        raise ValueError(f"no shipped model named {name!r}{renamed}; shipped: {', '.join(shipped_models()) or 'none'}")
+        raise ValueError(f"no shipped model named {name!r}{renamed}; shipped: {', '.join(shipped) or 'none'}")
     return SHIPPED_DIR / name
 
 
