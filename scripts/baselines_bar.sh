@@ -5,7 +5,7 @@
 # decoded, a 5-layer head, acting with the shipped settings), the oracle, random, mask-random and doing
 # nothing, laid side by side by `clothflat report`. clothflat's own types train in fp32 on a CPU without native bf16.
 #   scripts/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]
-#     [EPISODES=100: eval states, spread over the tiers] [STOCK_STEPS="tdmpc=6000 bc-act=4000"]
+#     [EPISODES=100: eval states, spread over the tiers] [STOCK_STEPS="tdmpc=12000 bc-act=6600"]
 #     [SIBLINGS=datasets/generated/siblings]
 # clothflat's own policy types (Dreamer-N, Dreamer-cat, SLAC, DrQ-SAC, CURL-SAC, PlaNet-ClothPick's two recipes)
 # stop at MINUTES of wall clock; stock LeRobot ones (TD-MPC, BC-ACT) run STOCK_STEPS updates, sized from their
@@ -22,7 +22,7 @@ for name in "${systems[@]}"; do
   [[ " $all_systems " == *" $name "* ]] || { echo "SYSTEMS: unknown system '$name' (known: $all_systems)" >&2; exit 2; }
 done
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/baselines}"; episodes="${4:-100}"
-stock_steps="${5:-tdmpc=6000 bc-act=4000}"; siblings="${6:-datasets/generated/siblings}"
+stock_steps="${5:-tdmpc=12000 bc-act=6600}"; siblings="${6:-datasets/generated/siblings}"
 source "$(dirname "$0")/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 source "$(dirname "$0")/datasets.sh"
