@@ -32,10 +32,12 @@ HOST = "127.0.0.1"
 
 def viewer_url(process: subprocess.Popen, timeout: float = 60.0) -> str:
     """The web viewer's address with the recording's stream in it, from what `rerun --web-viewer` prints
-    ("... connect at http://HOST:PORT?url=rerun%2Bhttp..."), pointed at HOST rather than localhost."""
+    ("... connect at http://HOST:PORT?url=rerun%2Bhttp..."), pointed at HOST rather than localhost.
+    `process.stdout` must be an unbuffered byte pipe (bufsize=0): a buffered reader can hold lines that
+    `select` no longer sees."""
     deadline = time.monotonic() + timeout
     while (left := deadline - time.monotonic()) > 0 and select.select([process.stdout], [], [], left)[0]:
-        line = process.stdout.readline()
+        line = process.stdout.readline().decode(errors="replace")
         if not line:  # rerun exited
             break
         if match := re.search(r"https?://\S+\?url=\S+", line):
@@ -99,7 +101,7 @@ def main() -> None:
     rerun = Path(sys.executable).with_name("rerun")
     server = subprocess.Popen([str(rerun), "--web-viewer", "--bind", HOST, "--web-viewer-port", str(web),
                                "--port", str(grpc), str(args.recording)],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, bufsize=0, start_new_session=True)
     browser = None
     try:
         url = viewer_url(server)
