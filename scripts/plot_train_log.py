@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 from pathlib import Path
 
 from table import print_table
@@ -66,7 +65,9 @@ def main() -> None:
                 [(name, key, len(values), f"{values[0]:.4g}", f"{values[-1]:.4g}", f"{min(values):.4g}",
                   f"{max(values):.4g}") for key, runs in data.items() for name, (_, values) in runs.items()])
 
-    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib
+
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
