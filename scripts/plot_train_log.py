@@ -1,5 +1,5 @@
 """Training curves from `clothflat train` runs: the chosen `train_log.jsonl` keys against the update, one panel
-per key, one line per run; writes OUT.png and prints, per run and key, the first, last, lowest and highest value.
+per key, one line per run; writes OUT(.png) and prints, per run and key, the first, last, lowest and highest value.
 
     python scripts/plot_train_log.py outputs/baselines/drq-sac outputs/baselines/curl-sac --keys q critic --out q
 """
@@ -54,7 +54,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", help="training output folders (or train_log.jsonl files)")
     parser.add_argument("--keys", nargs="+", default=["loss"], help="logged values to plot (default: loss)")
-    parser.add_argument("--out", required=True, help="path without suffix for the .png plot")
+    parser.add_argument("--out", required=True, help="the .png plot's path (.png is added when missing)")
     parser.add_argument("--symlog", action="store_true", help="symmetric log y axes, for values that diverge")
     args = parser.parse_args()
     names = [Path(run).name if Path(run).is_dir() else Path(run).parent.name for run in args.runs]
@@ -83,8 +83,9 @@ def main() -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(f"{args.out}.png", dpi=120)
-    print(f"wrote {args.out}.png")
+    png = args.out if args.out.endswith(".png") else f"{args.out}.png"
+    fig.savefig(png, dpi=120)
+    print(f"wrote {png}")
 
 
 if __name__ == "__main__":

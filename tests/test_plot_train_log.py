@@ -33,6 +33,9 @@ def test_summary_rows_and_png(tmp_path):
     assert rows[("curl", "critic")] == ["3", "0", "0.2", "0", "0.2"]
     png = out.with_suffix(".png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    named = tmp_path / "named.png"  # a path that already ends in .png is written as given
+    assert plot(str(a), "--keys", "q", "--out", str(named)).returncode == 0
+    assert named.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (tmp_path / "named.png.png").exists()
 
 
 def test_unknown_key_and_bad_line_are_named(tmp_path):

@@ -106,9 +106,10 @@ def plot_results(results: list[dict], path: Path) -> Path:
             axes[row, col].set_ylim(0, 1.02)
     axes[0, 0].set_ylabel("NC")
     axes[1, 0].set_ylabel("NI")
-    axes[0, -1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    handles, labels = axes[0, -1].get_legend_handles_labels()  # beside the panels: inside, many rows hide lines
+    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8, frameon=False)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
