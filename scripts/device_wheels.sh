@@ -4,7 +4,9 @@
 #   scripts/device_wheels.sh [--print] [DIR=.whl]
 # --print    only print the wheel list (NAME==VERSION, one a line) and exit
 # DIR is git-ignored (/.whl/ in .gitignore). Also packs them into .whlpack/wheels.tar.xz (PACK), the folder
-# to name in the device call's `carry`. Prints both sizes.
+# to name in the device call's `carry`, and downloads the EGL/OpenGL loaders (the `gl` lines, Debian
+# packages for x86-64) into .gl/ (GL, git-ignored) with apt-get where this machine has it: the device README
+# has MuJoCo's EGL rendering run there with them, and gpu_run.sh unpacks them first. Prints the sizes.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 list="$root/scripts/device_wheels.txt"
@@ -19,6 +21,7 @@ done
 dir="${dir:-$root/.whl}"
 
 carry=($(awk '$1 == "carry" {print $2}' "$list"))
+gl_debs=($(awk '$1 == "gl" {print $2}' "$list"))
 if [ "$print_only" = 1 ]; then printf '%s\n' "${carry[@]}"; exit 0; fi
 
 pick_python() {  # any Python with pip will do: the downloads name the target interpreter and platform
@@ -46,3 +49,18 @@ echo "$count wheels in $dir: $(du -ch "$dir"/*.whl | tail -1 | cut -f1) ($(du -c
 pack="${PACK:-$(dirname "$dir")/.whlpack}"
 nice -n 19 "$py" "$root/scripts/wheel_pack.py" pack "$dir" "$pack"
 echo "carry $pack: $(du -h "$pack/wheels.tar.xz" | cut -f1) ($(stat -c %s "$pack/wheels.tar.xz") bytes)"
+
+gl="${GL:-$(dirname "$dir")/.gl}"
+if command -v apt-get >/dev/null 2>&1; then
+  lists=$(mktemp -d); mkdir -p "$gl" "$lists/partial"; rm -f "$gl"/*.deb
+  apt_opts=(-q -oAPT::Architecture=amd64 -oAPT::Architectures=amd64 "-oDir::State::Lists=$lists" -oDebug::NoLocking=1)
+  if apt-get "${apt_opts[@]}" update >/dev/null 2>&1 \
+     && (cd "$gl" && apt-get "${apt_opts[@]}" download "${gl_debs[@]}" >/dev/null 2>&1); then
+    echo "carry $gl: ${#gl_debs[@]} GL loader packages, $(du -ch "$gl"/*.deb | tail -1 | cut -f1)"
+  else
+    echo "warning: apt-get could not download ${gl_debs[*]} into $gl: the run relies on the machine's own libEGL" >&2
+  fi
+  rm -rf "$lists"
+else
+  echo "warning: no apt-get here: ${gl_debs[*]} not downloaded; the run relies on the machine's own libEGL" >&2
+fi

@@ -23,6 +23,7 @@
 #                         BENCH_UPDATES [5]; planner BENCH_POP x BENCH_ITERS [5000 x 100], BENCH_REPEATS [2]
 #   DEADLINE_S [560]      the training budget is cut so that, after it, EVAL_RESERVE_S [150] remain
 #   SITE [/tmp/site], WORK [/tmp/clothflat-run], PYTHON [python3]
+#   GL_ROOT [/]           where the carried GL loaders (.gl/*.deb) are unpacked (the rehearsal unpacks them aside)
 set -euo pipefail
 began=$(date +%s)
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -36,8 +37,16 @@ exec > >(tee -a "$out/run.log") 2>&1
 stage() { echo "== [$(( $(date +%s) - began )) s] $*"; }
 
 stage "install"
-if [ -d .gl ] && ls .gl/*.deb >/dev/null 2>&1; then  # carried GL loaders (device README), if any
-  for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig
+gl_root="${GL_ROOT:-/}"
+if ls .gl/*.deb >/dev/null 2>&1; then  # carried GL loaders (scripts/device_wheels.sh; device README)
+  for f in .gl/*.deb; do dpkg -x "$f" "$gl_root"; done
+  [ "$gl_root" = / ] && ldconfig
+  echo "unpacked $(ls .gl/*.deb | wc -l) GL loader packages into $gl_root"
+fi
+nvidia_egl=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json  # where the driver is mounted (device README)
+if [ -z "${__EGL_VENDOR_LIBRARY_FILENAMES:-}" ] && [ -f "$nvidia_egl" ] \
+   && ! ls /usr/share/glvnd/egl_vendor.d/*nvidia*.json >/dev/null 2>&1; then
+  export __EGL_VENDOR_LIBRARY_FILENAMES="$nvidia_egl"; echo "EGL vendor: $nvidia_egl"
 fi
 wheels=.whl
 if [ -f .whlpack/wheels.tar.xz ]; then  # the packed form that travels (scripts/wheel_pack.py)
@@ -55,6 +64,11 @@ export MUJOCO_GL=egl PYTHONUNBUFFERED=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=
 ldconfig -p 2>/dev/null | grep -q 'libEGL.so' || echo "warning: no libEGL found: carry .gl (device README)"
 cf() { "$py" -m clothflat.cli "$@"; }
 "$py" -c 'import clothflat, lerobot, mujoco, datasets, gymnasium, torch; print("imports ok: torch", torch.__version__)'
+# Fail in seconds, not after the training, where MuJoCo cannot render headless here
+"$py" -c 'from clothflat.env import ClothFlattenEnv
+env = ClothFlattenEnv(); obs, _ = env.reset(seed=0); env.close()
+print("render ok: rgb", obs["rgb"].shape, "with", int(obs["mask"].sum()), "cloth pixels")' \
+  || { echo "MuJoCo cannot render with MUJOCO_GL=egl here: carry .gl (scripts/device_wheels.sh makes it)"; exit 3; }
 nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"
 device=$("$py" -c 'import torch; print("cuda" if torch.cuda.is_available() else "cpu")')
 cores=$(env -u OMP_NUM_THREADS nproc)  # nproc heeds OMP_NUM_THREADS

@@ -21,7 +21,7 @@ from packaging.requirements import Requirement
 ROOT = Path(__file__).resolve().parents[1]
 LIST = ROOT / "scripts" / "device_wheels.txt"
 SCRIPT = ROOT / "scripts" / "device_wheels.sh"
-KINDS = ("device", "carry", "skip")
+KINDS = ("device", "carry", "skip", "gl")  # gl: a Debian package of GL loaders, not a wheel
 # the GPU machine: CPython 3.12 on x86-64 Linux
 TARGET = default_environment() | {"python_version": "3.12", "python_full_version": "3.12.3", "sys_platform": "linux",
                                   "platform_system": "Linux", "platform_machine": "x86_64", "os_name": "posix",
@@ -46,7 +46,7 @@ def parse(text: str) -> dict[str, dict[str, str | None]]:
         seen.add(norm(name))
         if kind == "carry":
             assert version, f"line {number}: carry needs NAME==VERSION"
-        if kind == "skip":
+        if kind in ("skip", "gl"):
             assert reason, f"line {number}: {kind} needs a reason"
         entries[kind][norm(name)] = version or None
     return entries

@@ -36,6 +36,9 @@ def test_summary_rows_and_png(tmp_path):
     named = tmp_path / "named.png"  # a path that already ends in .png is written as given
     assert plot(str(a), "--keys", "q", "--out", str(named)).returncode == 0
     assert named.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (tmp_path / "named.png.png").exists()
+    nested = tmp_path / "not" / "yet" / "there.png"  # a missing output folder is made
+    assert plot(str(a), "--keys", "q", "--out", str(nested)).returncode == 0
+    assert nested.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_unknown_key_and_bad_line_are_named(tmp_path):
