@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -20,9 +21,15 @@ def _states_build(args: argparse.Namespace) -> None:
 
     bins = DEFAULT_TIER_BINS
     if args.bins:
-        bins = tuple(tuple(float(x) for x in b.split(":")) for b in args.bins.split(","))
-        if any(len(b) != 2 or b[0] > b[1] for b in bins):
-            raise SystemExit(f"--bins {args.bins!r}: expected lo:hi pairs separated by commas, lo <= hi")
+        try:
+            bins = tuple(tuple(float(x) for x in b.split(":")) for b in args.bins.split(","))
+        except ValueError:
+            bins = ()
+        if not bins or any(len(b) != 2 or not all(map(math.isfinite, b)) or b[0] > b[1] for b in bins):
+            raise ValueError(f"--bins {args.bins!r}: expected finite lo:hi pairs separated by commas, lo <= hi")
+    if args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: at least 1")
+    out_file(args.out, "--out")
     cloth = ClothConfig.for_physics(args.physics)
     bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, cloth=cloth,
                       workers=args.workers)
@@ -121,6 +128,18 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
 
 
+def out_folder(path: str | Path, flag: str) -> None:
+    """Refuse, before any work, an output folder that is an existing file."""
+    if Path(path).exists() and not Path(path).is_dir():
+        raise ValueError(f"{flag} {path}: a file is there; give a folder")
+
+
+def out_file(path: str | Path, flag: str) -> None:
+    """Refuse, before any work, an output file that is an existing folder."""
+    if Path(path).is_dir():
+        raise ValueError(f"{flag} {path}: a folder is there; give a file")
+
+
 def key_values(values: list[str] | None) -> dict:
     """`KEY=VALUE` strings as a dict, each value read as JSON where it parses (numbers, true/false, lists),
     else kept as the string."""
@@ -138,6 +157,7 @@ def _eval(args: argparse.Namespace) -> None:
     from clothflat.eval.evaluate import evaluate, write_result
     from clothflat.eval.report import markdown_table
 
+    out_folder(args.out, "--out")
     result = evaluate(args.policy, args.states, args.episodes, args.steps, args.seed, args.workers, args.backend,
                       args.ray_address, args.device, args.label, key_values(args.planner), args.physics)
     paths = write_result(result, args.out)
@@ -148,6 +168,8 @@ def _eval(args: argparse.Namespace) -> None:
 def _report(args: argparse.Namespace) -> None:
     from clothflat.eval.report import load_results, markdown_table, plot_results
 
+    if args.out:
+        out_folder(args.out, "--out")
     results = load_results(args.results)
     groups = list(results[0]["summary"])
     text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
@@ -178,7 +200,13 @@ def _diagnose(args: argparse.Namespace) -> None:
     from clothflat.eval.runner import make_actor
     from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
 
+    if args.episodes < 1:
+        raise ValueError(f"--episodes {args.episodes}: at least 1")
+    if args.out:
+        out_file(args.out, "--out")
     actor = make_actor(args.checkpoint, seed=0, **({"belief": args.belief} if args.belief else {}))
+    if getattr(getattr(actor, "policy", None), "name", None) != "planet_clothpick":
+        raise ValueError(f"{args.checkpoint!r} is not a planet_clothpick checkpoint: diagnose reads its world model")
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
     print(format_diagnosis(result))
     if args.out:
@@ -310,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"unrecognised arguments: {' '.join(extra)}")
         else:
             args.func(args)
-    except (ValueError, FileNotFoundError, RuntimeError) as err:
+    except (ValueError, OSError, RuntimeError) as err:  # OSError: a missing, unreadable or misplaced file
         print(f"clothflat: error: {err}", file=sys.stderr)
         return 2
     return 0

@@ -5,7 +5,6 @@ flattening. Each stage reuses its output when re-run."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from clothflat.data.generate import generate
@@ -13,6 +12,8 @@ from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import Recipe, load_recipe
 from clothflat.eval.evaluate import evaluate, write_result
 from clothflat.eval.report import markdown_table, plot_results
+from clothflat.eval.runner import make_actor
+from clothflat.jsonfiles import read_json
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
 from clothflat.viewer.views import view_rollout
@@ -40,6 +41,10 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     """Run (or reuse) every stage under `out`; returns the evaluation results. `planner`: acting settings for
     both world-model rows (e.g. fewer CEM samples); an evaluation saved with other settings is re-run."""
     planner = planner or {}
+    for name, value in (("per_tier", per_tier), ("steps", steps), ("workers", workers)):
+        if value < 1:
+            raise ValueError(f"demo {name}={value}: at least 1")
+    make_actor(SHIPPED, seed, **planner)  # refuses bad acting settings before any work
     out = Path(out)
     recipe = recipe or load_recipe("tiny")
     data = out / "dataset"
@@ -50,8 +55,8 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     flags = [f"--config_path={PRESET}", f"--dataset.root={data}", f"--output_dir={run}", "--policy.device=cpu",
              f"--seed={seed}"] + ([f"--steps={train_steps}"] if train_steps else [])
     cfg = parse_train_flags(flags)
-    trained = checkpoint.exists() and json.loads((checkpoint / "training_state" / "training_step.json")
-                                                 .read_text())["step"] >= cfg.steps
+    trained = checkpoint.exists() and read_json(checkpoint / "training_state" / "training_step.json")["step"] \
+        >= cfg.steps
     if not _stage("training", run, trained):
         cfg.resume = checkpoint.exists()
         train(cfg)
@@ -65,11 +70,11 @@ def run_demo(out: Path, recipe: Recipe | None = None, train_steps: int | None = 
     for label, policy, overrides, name in candidates:
         folder = out / "eval" / name
         path = folder / "result.json"
-        result = json.loads(path.read_text()) if path.exists() else None
+        result = read_json(path) if path.exists() else None
         if not _stage(f"eval {label}", folder, result is not None and result["config"]["overrides"] == overrides):
             write_result(evaluate(policy, episodes=episodes, steps=steps, seed=seed, workers=workers, label=label,
                                   overrides=overrides), folder)
-            result = json.loads(path.read_text())  # as saved (JSON), the same form as a reused one
+            result = read_json(path)  # as saved (JSON), the same form as a reused one
         results.append(result)
     table = "\n\n".join(f"### {g}\n\n{markdown_table(results, g)}" for g in results[0]["summary"])
     (out / "report.md").write_text(table + "\n")

@@ -49,6 +49,12 @@ def test_lerobot_flags_are_accepted():
     ("--policy.deter=x", r"--policy\.deter=x: .*int"),
     ("--policy.mask_source=sky", r"--policy\.mask_source=sky: .*mask_source"),
     ("steps=3", r"expected --name=value"),
+    ("--steps=0", r"steps=0 must be an integer >= 1"),
+    ("--batch_size=-3", r"batch_size=-3 must be an integer >= 1"),
+    ("--log_freq=0", r"log_freq=0 must be an integer >= 1"),
+    ("--save_freq=0", r"save_freq=0 must be an integer >= 1"),
+    ("--seed=-1", r"seed=-1 must be an integer >= 0"),
+    ("--time_budget_s=-5", r"time_budget_s=-5.0 must be >= 0"),
 ])
 def test_errors_name_the_flag_and_value(flag, message):
     with pytest.raises(ValueError, match=message):
@@ -62,3 +68,8 @@ def test_config_file_errors_name_the_file(tmp_path):
         parse_train_flags(["--dataset.root=d", f"--config_path={bad}"])
     with pytest.raises(ValueError, match="dataset.root"):
         parse_train_flags(["--steps=3"])
+    for content, fragment in (("[1, 2]", "a JSON mapping"), ('{"policy": [1, 2]}', "'policy' must be a mapping"),
+                              ("{ nope", "is not valid JSON")):
+        bad.write_text(content)
+        with pytest.raises(ValueError, match=f"--config_path={bad}: .*{fragment}"):
+            parse_train_flags(["--dataset.root=d", f"--config_path={bad}"])

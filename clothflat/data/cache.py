@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from clothflat.data.hub import dataset_digest
-from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, VIDEO_BACKEND
+from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, open_local_dataset
+from clothflat.jsonfiles import read_json
 
 CACHE_FORMAT = 1
 SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observation.nc", 1),
@@ -42,7 +42,7 @@ class SequenceCache:
     def load(cls, folder: str | Path) -> "SequenceCache":
         """The cache written by `build_cache` into `folder`, memory-mapped."""
         folder = Path(folder)
-        meta = json.loads((folder / "cache.json").read_text())
+        meta = read_json(folder / "cache.json")
         return cls({name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in meta["arrays"]},
                    meta["image_keys"])
 
@@ -78,14 +78,14 @@ class SequenceCache:
 def build_cache(root: str | Path, folder: str | Path | None = None, progress: bool = True) -> SequenceCache:
     """Decode the dataset at `root` into `folder` (default `root/.cache/sequence-<digest>`), once."""
     root = Path(root)
-    meta = json.loads((root / CLOTHFLAT_META).read_text())
+    meta = read_json(root / CLOTHFLAT_META)
     digest = dataset_digest(root)[:16]
     folder = Path(folder) if folder else root / ".cache" / f"sequence-{digest}"
     stamp = folder / "cache.json"
-    if stamp.exists() and json.loads(stamp.read_text()).get("digest") == digest:
+    if stamp.exists() and read_json(stamp).get("digest") == digest:
         return SequenceCache.load(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    ds = LeRobotDataset(f"clothflat/{meta['name']}", root=root, video_backend=VIDEO_BACKEND)
+    ds = open_local_dataset(root, meta["name"])
     keys = [k for k, feature in IMAGE_FEATURE.items() if feature in ds.meta.features]
     n = len(ds)
     size = ds.meta.features[IMAGE_FEATURE[keys[0]]]["shape"][0]
@@ -105,6 +105,11 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
             arrays["mask"][i] = item[IMAGE_FEATURE["mask"]][0].numpy() > 0.5
         for name, (feature, _) in SCALARS.items():
             arrays[name][i] = item[feature].numpy()
+    for name in ("action", "reward", "nc"):  # a NaN here would surface as a torch error deep in training
+        bad = np.flatnonzero(~np.isfinite(arrays[name]).reshape(n, -1).all(1))
+        if len(bad):
+            raise ValueError(f"dataset {root}: {len(bad)} frames with non-finite {SCALARS[name][0]} (the first "
+                             f"at frame {int(bad[0])}, episode {int(arrays['episode_index'][bad[0]])})")
     for array in arrays.values():
         array.flush()
     stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,

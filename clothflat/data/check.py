@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from clothflat.data.lerobot_io import CLOTHFLAT_META, VIDEO_BACKEND, read_episode_table
+from clothflat.data.lerobot_io import CLOTHFLAT_META, open_local_dataset, read_episode_table
 from clothflat.data.recipe import parse_recipe
+from clothflat.jsonfiles import read_json
 
 NUMERIC_COLUMNS = ("action", "next.reward", "observation.nc")
 
@@ -23,8 +22,8 @@ def check_dataset(root: str | Path) -> dict:
     meta_path = root / CLOTHFLAT_META
     if not meta_path.exists():
         raise FileNotFoundError(f"{root} is not a finished clothflat dataset (no {CLOTHFLAT_META})")
-    meta = json.loads(meta_path.read_text())
-    info = json.loads((root / "meta" / "info.json").read_text())
+    meta = read_json(meta_path)
+    info = read_json(root / "meta" / "info.json")
     recipe = parse_recipe(meta["recipe"])
     episodes = read_episode_table(root)
     copies = meta.get("augmentation", {}).get("copies", 1)  # an up-sampled version holds copies of each
@@ -41,6 +40,7 @@ def check_dataset(root: str | Path) -> dict:
         diff = {k: (actual.get(k, 0), planned.get(k, 0)) for k in planned | actual if actual[k] != planned[k]}
         problems.append(f"policy counts differ from the recipe's plan (actual, planned): {diff}")
     nan_counts: dict[str, int] = {}
+    outside = 0
     for path in sorted((root / "data").rglob("*.parquet")):
         try:
             table = pq.read_table(path, columns=list(NUMERIC_COLUMNS))
@@ -50,11 +50,15 @@ def check_dataset(root: str | Path) -> dict:
         for column in NUMERIC_COLUMNS:
             values = np.asarray(table.column(column).to_pylist(), dtype=np.float64)
             nan_counts[column] = nan_counts.get(column, 0) + int((~np.isfinite(values)).sum())
+            if column == "action":
+                outside += int((np.abs(values) > 1.0).sum())
     for column, n in nan_counts.items():
         if n:
             problems.append(f"{n} non-finite values in {column}")
+    if outside:
+        problems.append(f"{outside} action values outside [-1, 1]")
     try:
-        ds = LeRobotDataset(f"clothflat/{recipe.name}", root=root, video_backend=VIDEO_BACKEND)
+        ds = open_local_dataset(root, recipe.name)
         first, last = ds[0], ds[len(ds) - 1]
         loaded = {"frames": len(ds), "episodes": ds.num_episodes, "keys": sorted(k for k in first if "." in k)}
         if not bool(last["observation.is_terminal"]):

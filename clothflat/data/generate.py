@@ -27,13 +27,14 @@ from tqdm import tqdm
 from clothflat.cluster import init_ray
 from clothflat.data.lerobot_io import (
     CLOTHFLAT_META, EPISODES_META, FPS, SHARDS, VIDEO_BACKEND, EpisodeRecord, dataset_features, episode_frames,
-    policy_table, quiet_library_progress, write_json,
+    policy_table, quiet_library_progress,
 )
 from clothflat.data.merge import merge_shards
 from clothflat.data.recipe import EpisodeSpec, Recipe, parse_recipe
 from clothflat.data.siblings import run_group, sibling_frames
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
+from clothflat.jsonfiles import read_json, write_json
 from clothflat.threads import share_cores, worker_pool
 
 PLAN_FILE = "plan.json"
@@ -153,15 +154,21 @@ def _prepare(recipe: Recipe, out: Path, resume: bool) -> Path:
     """Check the output folder against the recipe and return the shards folder."""
     shards_dir = out / SHARDS
     plan_file = shards_dir / PLAN_FILE
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {out} is a file")
     if (out / CLOTHFLAT_META).exists():
-        done = json.loads((out / CLOTHFLAT_META).read_text())
+        done = read_json(out / CLOTHFLAT_META)
         if done.get("recipe_hash") != recipe.content_hash():
             raise ValueError(f"{out} holds a finished dataset of another recipe ({done.get('recipe', {}).get('name')})")
         return shards_dir
     if out.exists() and any(out.iterdir()) and not resume:
         raise ValueError(f"output folder {out} is not empty; pass --resume to continue an interrupted run")
     if plan_file.exists():
-        if json.loads(plan_file.read_text())["recipe_hash"] != recipe.content_hash():
+        plan = read_json(plan_file)
+        if not isinstance(plan, dict) or "recipe_hash" not in plan:
+            raise ValueError(f"{plan_file} is damaged (no recipe_hash): the shards beside it cannot be matched to "
+                             f"a recipe; use another output folder")
+        if plan["recipe_hash"] != recipe.content_hash():
             raise ValueError(f"{out} holds shards of a different recipe; use another output folder")
     shards_dir.mkdir(parents=True, exist_ok=True)
     write_json(plan_file, {"recipe_hash": recipe.content_hash(), "recipe": recipe.to_dict()})

@@ -7,9 +7,11 @@ Mirror layout: `<remote>/<repo_id>/v<X.Y.Z>/` holds the dataset's files and `man
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -18,8 +20,10 @@ from huggingface_hub import HfApi, hf_hub_download, snapshot_download
 
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import SEMVER
+from clothflat.jsonfiles import read_json
 
 MANIFEST = "manifest.json"
+REPO_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*")
 
 
 class PublishError(RuntimeError):
@@ -72,19 +76,34 @@ def _dataset_version(root: Path) -> str:
     meta_path = root / CLOTHFLAT_META
     if not meta_path.exists():
         raise FileNotFoundError(f"{root} is not a finished clothflat dataset (no {CLOTHFLAT_META})")
-    return normalise_version(json.loads(meta_path.read_text())["version"])
+    return normalise_version(read_json(meta_path)["version"])
+
+
+def check_repo_id(repo_id: str) -> str:
+    """`owner/name` as the Hub spells repositories (letters, digits, '-', '_', '.'), or a ValueError: a
+    mirror stores a dataset under this path, so nothing else may reach outside it."""
+    if not isinstance(repo_id, str) or not REPO_ID.fullmatch(repo_id) or ".." in repo_id:
+        raise ValueError(f"repo id {repo_id!r} is not owner/name (letters, digits, '-', '_', '.')")
+    return repo_id
 
 
 def push(root: str | Path, repo_id: str, version: str, remote: str | None = None) -> str:
     """Publish the dataset at `root` as `repo_id` at `version`; returns where it went.
 
-    Publishing different content under an existing version is refused; the same content is a no-op.
+    A dataset that `clothflat dataset check` finds a problem in is refused, and so is different content
+    under an existing version; the same content is a no-op.
     """
+    from clothflat.data.check import check_dataset  # check imports LeRobot: only a push needs it
+
     root = Path(root)
+    check_repo_id(repo_id)
     version = normalise_version(version)
     recorded = _dataset_version(root)
     if recorded != version:
         raise PublishError(f"dataset {root} records version {recorded}, not {version}")
+    problems = check_dataset(root)["problems"]
+    if problems:
+        raise PublishError(f"dataset {root} is not published: {'; '.join(problems)}")
     manifest = build_manifest(root)
     if remote is None:
         return _hub_push(root, repo_id, version, manifest)
@@ -103,7 +122,10 @@ def push(root: str | Path, repo_id: str, version: str, remote: str | None = None
 def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None) -> Path:
     """Fetch `repo_id` at `version` into `out`, verifying every file against the manifest first."""
     out = Path(out)
+    check_repo_id(repo_id)
     version = normalise_version(version)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {out} is a file")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"output folder {out} is not empty")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -135,7 +157,7 @@ class DirectoryMirror:
 
     def read_manifest(self, prefix: str) -> dict | None:
         path = self.base / prefix / MANIFEST
-        return json.loads(path.read_text())["files"] if path.exists() else None
+        return read_json(path)["files"] if path.exists() else None
 
     def upload(self, root: Path, prefix: str, manifest: dict) -> None:
         target = self.base / prefix
@@ -171,27 +193,40 @@ class S3Mirror:
     def _key(self, *parts: str) -> str:
         return "/".join(p for p in (self.prefix, *parts) if p)
 
-    def read_manifest(self, prefix: str) -> dict | None:
-        from botocore.exceptions import ClientError  # with boto3, for s3:// only
+    @contextlib.contextmanager
+    def _s3_errors(self):
+        """botocore's errors (no credentials, no such bucket, refused) as one PublishError naming the mirror."""
+        from botocore.exceptions import BotoCoreError, ClientError  # with boto3, for s3:// only
 
         try:
-            body = self.client.get_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST))["Body"].read()
-        except ClientError as err:
-            if err.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
-                return None
-            raise
+            yield
+        except (BotoCoreError, ClientError) as err:
+            raise PublishError(f"S3 mirror s3://{self.bucket}/{self.prefix}: {err}") from None
+
+    def read_manifest(self, prefix: str) -> dict | None:
+        from botocore.exceptions import ClientError
+
+        with self._s3_errors():
+            try:
+                body = self.client.get_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST))["Body"].read()
+            except ClientError as err:
+                if err.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
+                    return None
+                raise
         return json.loads(body)["files"]
 
     def upload(self, root: Path, prefix: str, manifest: dict) -> None:
-        for rel in manifest:
-            self.client.upload_file(str(root / rel), self.bucket, self._key(prefix, rel))
-        body = json.dumps({"files": manifest}, indent=1, sort_keys=True).encode()
-        self.client.put_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST), Body=body)
+        with self._s3_errors():
+            for rel in manifest:
+                self.client.upload_file(str(root / rel), self.bucket, self._key(prefix, rel))
+            body = json.dumps({"files": manifest}, indent=1, sort_keys=True).encode()
+            self.client.put_object(Bucket=self.bucket, Key=self._key(prefix, MANIFEST), Body=body)
 
     def download(self, prefix: str, manifest: dict, dest: Path) -> None:
-        for rel in manifest:
-            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
-            self.client.download_file(self.bucket, self._key(prefix, rel), str(dest / rel))
+        with self._s3_errors():
+            for rel in manifest:
+                (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+                self.client.download_file(self.bucket, self._key(prefix, rel), str(dest / rel))
 
 
 def open_mirror(remote: str) -> DirectoryMirror | S3Mirror:
@@ -235,7 +270,7 @@ def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
 
 def _hub_manifest(repo_id: str, version: str) -> dict:
     path = hf_hub_download(repo_id, MANIFEST, repo_type="dataset", revision=version)
-    return json.loads(Path(path).read_text())["files"]
+    return read_json(path)["files"]
 
 
 def _hub_pull(repo_id: str, version: str, staging: Path) -> dict:
@@ -246,7 +281,7 @@ def _hub_pull(repo_id: str, version: str, staging: Path) -> dict:
     manifest_path = staging / MANIFEST
     if not manifest_path.exists():
         raise PublishError(f"{repo_id} {version} on the Hub has no {MANIFEST}")
-    manifest = json.loads(manifest_path.read_text())["files"]
+    manifest = read_json(manifest_path)["files"]
     manifest_path.unlink()
     shutil.rmtree(staging / ".cache", ignore_errors=True)
     return manifest

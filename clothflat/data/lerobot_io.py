@@ -8,13 +8,14 @@ observation t, the action taken there and its reward; the last frame holds the f
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 from pathlib import Path
 from unittest import mock
 
 import datasets
 import numpy as np
+
+from clothflat.jsonfiles import read_jsonl
 
 FPS = 2  # nominal: one frame per pick-and-place step
 TASK = "flatten the cloth"
@@ -158,11 +159,29 @@ def policy_table() -> list[str]:
     return sorted(POLICIES)
 
 
-def write_json(path: Path, data) -> None:
-    """Write JSON atomically (temp file, then rename)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+def missing_parts(root: str | Path) -> list[str]:
+    """The parts of a local LeRobot v3 dataset that `root` lacks (LeRobot would fetch them from the Hub)."""
+    root = Path(root)
+    parts = {"meta/info.json": (root / "meta" / "info.json").is_file(),
+             "meta/tasks.parquet": (root / "meta" / "tasks.parquet").is_file(),
+             "meta/episodes/*.parquet": any((root / "meta" / "episodes").rglob("*.parquet")),
+             "data/*.parquet": any((root / "data").rglob("*.parquet"))}
+    return [name for name, present in parts.items() if not present]
+
+
+def open_local_dataset(root: str | Path, name: str, **kwargs):
+    """The stock LeRobotDataset of the dataset on disk at `root` (never the Hub): a missing part raises
+    FileNotFoundError and an unreadable one ValueError, each naming the dataset."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    missing = missing_parts(root)
+    if missing:
+        raise FileNotFoundError(f"dataset {root} lacks {', '.join(missing)}")
+    try:
+        return LeRobotDataset(f"clothflat/{name}", root=root, video_backend=VIDEO_BACKEND, **kwargs)
+    except Exception as err:  # noqa: BLE001 - pyarrow, datasets and LeRobot each raise their own types
+        raise ValueError(f"dataset {root} cannot be read ({type(err).__name__}: {err}); "
+                         f"`clothflat dataset check {root}` names the damaged file") from None
 
 
 def read_episode_table(root: Path) -> list[dict]:
@@ -170,4 +189,4 @@ def read_episode_table(root: Path) -> list[dict]:
     path = Path(root) / EPISODES_META
     if not path.exists():
         raise FileNotFoundError(f"{root} has no {EPISODES_META}: not a clothflat dataset")
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return read_jsonl(path)

@@ -12,11 +12,12 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 import clothflat
 from clothflat.data.lerobot_io import (
-    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table, write_json,
+    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table,
 )
 from clothflat.data.concat import concat_shards
 from clothflat.data.recipe import Recipe
 from clothflat.data.siblings import LAYOUT as SIBLING_LAYOUT, LAYOUT_NOTE as SIBLING_NOTE
+from clothflat.jsonfiles import read_json, read_jsonl, write_json
 
 MERGE_TMP = ".merge.tmp"
 
@@ -42,7 +43,7 @@ def merge_shards(recipe: Recipe, out: Path, report=print) -> Path:
     merge_s = time.perf_counter() - began
     records = []
     for shard in shards:
-        records += [json.loads(line) for line in (shard / EPISODES_META).read_text().splitlines() if line]
+        records += read_jsonl(shard / EPISODES_META)
     (tmp / EPISODES_META).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
     _set_splits(tmp, recipe)
     _canonical_json(tmp / "meta" / "stats.json")
@@ -59,12 +60,12 @@ def merge_shards(recipe: Recipe, out: Path, report=print) -> Path:
 
 def _canonical_json(path: Path) -> None:
     """Rewrite with sorted keys: LeRobot's aggregated stats follow set order, which varies by process."""
-    write_json(path, json.loads(path.read_text()))
+    write_json(path, read_json(path))
 
 
 def _set_splits(root: Path, recipe: Recipe) -> None:
     info_path = root / "meta" / "info.json"
-    info = json.loads(info_path.read_text())
+    info = read_json(info_path)
     first_test = recipe.episodes - recipe.test_episodes
     info["splits"] = {"train": f"0:{first_test}"}
     if recipe.test_episodes:

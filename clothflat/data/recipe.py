@@ -161,6 +161,16 @@ def _require(ok: bool, where: str, message: str) -> None:
         raise RecipeError(f"recipe field {where!r}: {message}")
 
 
+def _is_int(value, low: int) -> bool:
+    """An int (not a bool) >= low."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+
+def _is_number(value) -> bool:
+    """An int or a float, not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _expand(pattern: str, where: str, registry: list[str]) -> list[str]:
     names = sorted(fnmatch.filter(registry, pattern)) if any(c in pattern for c in "*?[") else [pattern]
     _require(bool(names) and all(n in registry for n in names), where,
@@ -170,6 +180,7 @@ def _expand(pattern: str, where: str, registry: list[str]) -> list[str]:
 
 def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
     """Validate plain data into a Recipe; every error names the field."""
+    check_params = registry is None  # a given registry need not name constructible policies
     if registry is None:
         from clothflat.experts import POLICIES  # the experts import the env: parsing a recipe alone does not
 
@@ -183,16 +194,18 @@ def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
     version = str(data["version"]).removeprefix("v")
     _require(bool(SEMVER.match(version)), "version", f"{data['version']!r} is not semver X.Y.Z")
     seed = data["seed"]
-    _require(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, "seed", f"{seed!r} is not an int >= 0")
+    _require(_is_int(seed, 0), "seed", f"{seed!r} is not an int >= 0")
     steps = data.get("steps", 20)
-    _require(isinstance(steps, int) and steps >= 1, "steps", f"{steps!r} is not an int >= 1")
+    _require(_is_int(steps, 1), "steps", f"{steps!r} is not an int >= 1")
     storage = data.get("storage", "image")
     _require(storage in STORAGES, "storage", f"{storage!r} is not one of {STORAGES}")
-    keys = tuple(data.get("image_keys", IMAGE_KEYS))
+    keys = data.get("image_keys", IMAGE_KEYS)
+    _require(isinstance(keys, (list, tuple)), "image_keys", f"{keys!r} is not a list of names from {IMAGE_KEYS}")
+    keys = tuple(keys)
     _require(len(keys) > 0 and set(keys) <= set(IMAGE_KEYS) and len(set(keys)) == len(keys), "image_keys",
              f"{list(keys)!r} must be distinct names from {IMAGE_KEYS}")
     shard = data.get("shard_episodes", 50)
-    _require(isinstance(shard, int) and shard >= 1, "shard_episodes", f"{shard!r} is not an int >= 1")
+    _require(_is_int(shard, 1), "shard_episodes", f"{shard!r} is not an int >= 1")
     env = data.get("env", {}) or {}
     _require(isinstance(env, dict), "env", "must be a mapping of ClothConfig fields")
     try:
@@ -204,25 +217,25 @@ def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
              f"{states!r}: use 'dev', 'all' or a bank path (the eval states are reserved)")
     groups_data = data["groups"]
     _require(isinstance(groups_data, list) and len(groups_data) > 0, "groups", "must be a non-empty list")
-    groups = tuple(_parse_group(g, f"groups[{i}]", registry) for i, g in enumerate(groups_data))
+    groups = tuple(_parse_group(g, f"groups[{i}]", registry, check_params) for i, g in enumerate(groups_data))
     total = sum(g.episodes for g in groups)
     test = data.get("test_episodes", 0)
-    _require(isinstance(test, int) and 0 <= test < total, "test_episodes", f"{test!r} must be in [0, {total})")
+    _require(_is_int(test, 0) and test < total, "test_episodes", f"{test!r} must be in [0, {total})")
     siblings = _parse_siblings(data.get("siblings"), _require)
     return Recipe(data["name"], version, seed, steps, storage, keys, shard, env, states, test, groups,
                   str(data.get("description", "")), siblings)
 
 
-def _parse_group(g: dict, where: str, registry: list[str]) -> Group:
+def _parse_group(g: dict, where: str, registry: list[str], check_params: bool) -> Group:
     _require(isinstance(g, dict), where, "must be a mapping")
     unknown = sorted(set(g) - _GROUP_FIELDS)
     _require(not unknown, f"{where}.{unknown[0]}" if unknown else where, "unknown field")
     episodes = g.get("episodes")
-    _require(isinstance(episodes, int) and episodes >= 1, f"{where}.episodes", f"{episodes!r} is not an int >= 1")
+    _require(_is_int(episodes, 1), f"{where}.episodes", f"{episodes!r} is not an int >= 1")
     start = g.get("start", "crumpled")
     _require(start in STARTS, f"{where}.start", f"{start!r} is not one of {STARTS}")
     min_nc = g.get("min_nc", 0.85 if start == "flattened" else 0.0)
-    _require(isinstance(min_nc, (int, float)) and 0 <= min_nc < 1, f"{where}.min_nc", f"{min_nc!r} not in [0, 1)")
+    _require(_is_number(min_nc) and 0 <= min_nc < 1, f"{where}.min_nc", f"{min_nc!r} not in [0, 1)")
     entries = g.get("policies")
     _require(isinstance(entries, list) and len(entries) > 0, f"{where}.policies", "must be a non-empty list")
     shares = []
@@ -237,14 +250,27 @@ def _parse_group(g: dict, where: str, registry: list[str]) -> Group:
                  "must be a policy name or a list of names (globs allowed)")
         names = tuple(n for pattern in raw for n in _expand(pattern, f"{at}.policy", registry))
         fraction = e.get("fraction")
-        _require(isinstance(fraction, (int, float)) and 0 < fraction <= 1, f"{at}.fraction",
+        _require(_is_number(fraction) and 0 < fraction <= 1, f"{at}.fraction",
                  f"{fraction!r} not in (0, 1]")
         params = e.get("params", {}) or {}
         _require(isinstance(params, dict), f"{at}.params", "must be a mapping")
+        if check_params:
+            _check_params(names, params, f"{at}.params")
         shares.append(PolicyShare(names, float(fraction), params))
     total = sum(s.fraction for s in shares)
     _require(abs(total - 1.0) < 1e-6, f"{where}.policies", f"fractions sum to {total:.6g}, not 1")
     return Group(episodes, start, float(min_nc), tuple(shares))
+
+
+def _check_params(names: tuple[str, ...], params: dict, where: str) -> None:
+    """Build each named policy with `params` once, so that a bad parameter fails here, before any work."""
+    from clothflat.experts import make_policy
+
+    for name in names:
+        try:
+            make_policy(name, seed=0, **params)
+        except (TypeError, ValueError) as err:
+            raise RecipeError(f"recipe field {where!r}: {params!r} does not suit policy {name!r}: {err}") from None
 
 
 def _parse_siblings(data, require) -> SiblingSpec | None:
@@ -257,11 +283,11 @@ def _parse_siblings(data, require) -> SiblingSpec | None:
     spec = SiblingSpec(**data)
     for name, low in (("candidates", 2), ("lead_steps", 0), ("noisy", 0)):
         value = getattr(spec, name)
-        require(isinstance(value, int) and not isinstance(value, bool) and value >= low, f"siblings.{name}",
+        require(_is_int(value, low), f"siblings.{name}",
                 f"{value!r} is not an int >= {low}")
     require(spec.noisy <= spec.candidates - 1, "siblings.noisy",
             f"{spec.noisy} noisy copies leave no room in {spec.candidates} candidates (the oracle's is one)")
-    require(isinstance(spec.noise, (int, float)) and 0 < spec.noise <= 1, "siblings.noise",
+    require(_is_number(spec.noise) and 0 < spec.noise <= 1, "siblings.noise",
             f"{spec.noise!r} not in (0, 1]")
     return spec
 
@@ -269,12 +295,15 @@ def _parse_siblings(data, require) -> SiblingSpec | None:
 def load_recipe(path_or_name: str | Path) -> Recipe:
     """Load a recipe file, or a shipped recipe by name (tiny, small, mix56k, siblings)."""
     path = Path(path_or_name)
-    if not path.exists() and not path.suffix:
+    if not path.is_file() and not path.suffix:  # a name (a folder of that name here does not shadow it)
         path = recipes_dir() / f"{path_or_name}.yaml"
-    if not path.exists():
-        raise FileNotFoundError(f"no recipe {path_or_name!r} (looked for {path})")
+    if not path.is_file():
+        raise FileNotFoundError(f"no recipe {path_or_name!r} (looked for {path}" +
+                                (", a folder)" if path.is_dir() else ")"))
     try:
         data = yaml.safe_load(path.read_text())
+    except UnicodeDecodeError as err:
+        raise RecipeError(f"recipe {path} is not text: {err}") from None
     except yaml.YAMLError as err:
         raise RecipeError(f"recipe {path} is not valid YAML: {err}") from None
     return parse_recipe(data)

@@ -15,7 +15,8 @@ from clothflat.data.augment import transform_action, transform_image
 from clothflat.data.cache import build_cache
 from clothflat.data.hub import normalise_version
 from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, FPS, VIDEO_BACKEND, dataset_features, episode_frames, \
-    read_episode_table, write_json
+    read_episode_table
+from clothflat.jsonfiles import read_json, write_json
 
 SYMMETRIES = [(k, f) for f in (False, True) for k in range(4)]  # (0, False) is the identity
 
@@ -29,10 +30,14 @@ def augment_dataset(root: str | Path, out: str | Path, copies: int, version: str
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"output folder {out} is not empty")
     version = normalise_version(version).removeprefix("v")
-    meta = json.loads((root / CLOTHFLAT_META).read_text())
+    meta = read_json(root / CLOTHFLAT_META)
+    source = str(meta["version"]).removeprefix("v")
+    if tuple(map(int, version.split("."))) <= tuple(map(int, source.split("."))):
+        raise ValueError(f"--version {version}: the augmented dataset is new content under {meta['name']!r}, so "
+                         f"its version must come after its source's {source}")
     records = read_episode_table(root)
     cache = build_cache(root)
-    info = json.loads((root / "meta" / "info.json").read_text())
+    info = read_json(root / "meta" / "info.json")
     storage = "video" if any(f["dtype"] == "video" for f in info["features"].values()) else "image"
     size = cache.arrays[cache.image_keys[0]].shape[1]
     rng = np.random.default_rng(seed)

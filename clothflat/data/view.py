@@ -23,6 +23,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets.io_utils import load_info, load_stats, write_info, write_stats
 
 from clothflat.data.concat import HF_METADATA
+from clothflat.jsonfiles import read_json
 
 IMAGE, STATE, NC = "observation.image", "observation.state", "observation.nc"
 STATE_NAMES = ["nc", "step_fraction"]
@@ -80,7 +81,7 @@ def write_view(src: str | Path, out: str | Path, image: str = "rgb") -> Path:
     meta = src / "meta" / "clothflat.json"
     if meta.exists():
         (tmp / "meta" / "clothflat.json").write_text(json.dumps(
-            {**json.loads(meta.read_text()), "view": {"of": str(src), "image": image, "state": STATE_NAMES}}, indent=2))
+            {**read_json(meta), "view": {"of": str(src), "image": image, "state": STATE_NAMES}}, indent=2))
     try:
         tmp.rename(out)
     except OSError:

@@ -121,8 +121,10 @@ class ClothSim:
     def set_vertex_qpos(self, qpos: np.ndarray) -> None:
         """Restore a resting state from `vertex_qpos` exactly."""
         qpos = np.asarray(qpos, dtype=np.float64)
-        if qpos.shape != (self.model.nq,) or not np.all(np.isfinite(qpos)):
+        if qpos.shape != (self.model.nq,):
             raise ValueError(f"resting state must be {self.model.nq} finite joint positions, got shape {qpos.shape}")
+        if not np.all(np.isfinite(qpos)):
+            raise ValueError(f"resting state holds {int((~np.isfinite(qpos)).sum())} non-finite joint positions")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.canonicalise()

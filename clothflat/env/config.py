@@ -8,6 +8,25 @@ import numpy as np
 
 
 PHYSICS = ("safe", "fast")  # the names of the physics presets (ClothConfig.for_physics)
+_TYPE_NAMES = {"float": "a finite number", "int": "an integer", "bool": "true or false",
+               "tuple[float, float]": "a pair of finite numbers"}
+
+
+def _has_type(value, annotation: str) -> bool:
+    """Whether a field's value is of its annotated type (bools are not numbers here, numbers are finite)."""
+    def number(x) -> bool:
+        return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_)) \
+            and bool(np.isfinite(x))
+
+    if annotation == "bool":
+        return isinstance(value, (bool, np.bool_))
+    if annotation == "int":
+        return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if annotation == "float":
+        return number(value)
+    if annotation == "tuple[float, float]":
+        return isinstance(value, (tuple, list)) and len(value) == 2 and all(number(x) for x in value)
+    return True
 
 
 @dataclass(frozen=True)
@@ -60,8 +79,24 @@ class ClothConfig:
     max_steps: int = 20
 
     def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not _has_type(value, f.type):
+                raise ValueError(f"ClothConfig.{f.name}={value!r} is not {_TYPE_NAMES.get(f.type, f.type)}")
         checks = {
             "size": self.size > 0,
+            "vertex_radius": self.vertex_radius > 0,
+            "young": self.young > 0,
+            "thickness": self.thickness > 0,
+            "damping": self.damping >= 0,
+            "friction": self.friction >= 0,
+            "edge_solref": self.edge_solref[0] > 0 and self.edge_solref[1] > 0,
+            "solver_tolerance": self.solver_tolerance > 0,
+            "grasp_tie_band": self.grasp_tie_band >= 0,
+            "lift_height": self.lift_height > 0,
+            "release_height": 0 <= self.release_height < self.lift_height,
+            "settle_velocity": self.settle_velocity > 0,
+            "settle_steps_still": self.settle_steps_still >= 1,
             "resolution": self.resolution >= 3,
             "mass": self.mass > 0,
             "timestep": self.timestep > 0,
@@ -127,7 +162,7 @@ class ClothConfig:
         if unknown:
             raise ValueError(f"unknown ClothConfig field(s): {', '.join(unknown)}")
         values = dict(values)
-        if "edge_solref" in values:
+        if isinstance(values.get("edge_solref"), list):  # JSON and YAML give lists
             values["edge_solref"] = tuple(values["edge_solref"])
         return cls(**values)
 

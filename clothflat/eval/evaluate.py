@@ -21,6 +21,9 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) at the `physics` preset ("safe", the
     default, or "fast") and return the result dict."""
     overrides = overrides or {}
+    for name, value, least in (("steps", steps, 1), ("workers", workers, 1), ("seed", seed, 0)):
+        if value < least:
+            raise ValueError(f"{name}={value}: at least {least}")
     ClothConfig.for_physics(physics)  # refuses an unknown name before any work
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states)

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+
+from clothflat.jsonfiles import read_json
 
 REPORT_STEPS = (5, 10, 20)
 SETBACK = 0.2  # an action that loses more NC than this undoes a good step's work (thrashing)
@@ -115,5 +116,12 @@ def plot_results(results: list[dict], path: Path) -> Path:
 
 
 def load_results(paths: list[str | Path]) -> list[dict]:
-    """Read result JSON files written by `clothflat eval`."""
-    return [json.loads(Path(p).read_text()) for p in paths]
+    """Read result JSON files written by `clothflat eval`; one of another shape is named."""
+    results = []
+    for path in paths:
+        result = read_json(path)
+        summary = result.get("summary") if isinstance(result, dict) else None
+        if not (isinstance(summary, dict) and isinstance(summary.get("all"), dict) and "episodes" in summary["all"]):
+            raise ValueError(f"{path} is not a result of `clothflat eval` (no summary of all episodes)")
+        results.append(result)
+    return results

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from clothflat.data.view import STATE as VIEW_STATE
 from clothflat.data.view import view_state
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
+from clothflat.jsonfiles import read_json
 from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy, SLACPolicy
 from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
 from clothflat.threads import share_cores
@@ -28,7 +28,12 @@ class CheckpointActor:
     slac) acting through `select_action`, with planner (config field) overrides."""
 
     def __init__(self, path: str | Path, device: str = "cpu", **overrides):
-        self.policy = OWN_POLICIES[checkpoint_type(path)].from_pretrained(Path(path))
+        try:
+            self.policy = OWN_POLICIES[checkpoint_type(path)].from_pretrained(Path(path))
+        except ValueError:
+            raise
+        except Exception as err:  # noqa: BLE001 - safetensors, draccus and torch each raise their own types
+            raise ValueError(f"checkpoint {path} cannot be loaded ({type(err).__name__}: {err})") from None
         for key, value in overrides.items():
             if not hasattr(self.policy.config, key):
                 raise ValueError(f"unknown planner option {key!r}")
@@ -121,7 +126,7 @@ class StockActor:
 
 def checkpoint_type(model_dir: Path) -> str:
     """The policy type named in a checkpoint's config.json."""
-    return json.loads((Path(model_dir) / "config.json").read_text()).get("type", "")
+    return read_json(Path(model_dir) / "config.json").get("type", "")
 
 
 def checkpoint_dir(spec: str) -> Path | None:
@@ -185,14 +190,17 @@ def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
 
 
 def select_states(bank, episodes: int | None) -> list[int]:
-    """The first `episodes` bank states spread over the tiers (round robin, lowest index first)."""
+    """The first `episodes` bank states (all with None) spread over the tiers (round robin, lowest index
+    first)."""
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"episodes={episodes}: at least 1 (or all of the bank)")
     order = []
     queues = {t: list(np.flatnonzero(bank.tier == t)) for t in sorted(set(bank.tier.tolist()))}
     while any(queues.values()):
         for t in queues:
             if queues[t]:
                 order.append(int(queues[t].pop(0)))
-    return order[: episodes or len(order)]
+    return order[:episodes]
 
 
 def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: int, device: str,

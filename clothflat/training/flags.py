@@ -6,16 +6,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import draccus
 from draccus.utils import DecodingError, DraccusException
 from lerobot.configs.policies import PreTrainedConfig
 
 import clothflat.policies  # noqa: F401  registers planet_clothpick (and clothflat's other policies) with LeRobot
+from clothflat.jsonfiles import read_json
 
 DEFAULT_POLICY = "planet_clothpick"
 DEFAULT_DEVICE = "cpu"  # LeRobot would pick the best available device; clothflat trains on the CPU unless told
@@ -52,11 +51,14 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.policy is None:  # built in code without flags: the default policy type, on the CPU
             self.policy = PreTrainedConfig.get_choice_class(DEFAULT_POLICY)(device=DEFAULT_DEVICE)
-        for name, low in (("max_episodes", 0), ("sibling_groups", 1), ("collect_every", 0), ("collect_start", 0),
-                          ("collect_episodes", 1), ("collect_steps", 1)):
+        for name, low in (("steps", 1), ("batch_size", 1), ("seed", 0), ("log_freq", 1), ("save_freq", 1),
+                          ("eval_freq", 0), ("eval_episodes", 1), ("max_episodes", 0), ("sibling_groups", 1),
+                          ("collect_every", 0), ("collect_start", 0), ("collect_episodes", 1), ("collect_steps", 1)):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ValueError(f"train {name}={value!r} must be an integer >= {low}")
+        if not (isinstance(self.time_budget_s, (int, float)) and self.time_budget_s >= 0):
+            raise ValueError(f"train time_budget_s={self.time_budget_s!r} must be >= 0 (0: no budget)")
         if not (isinstance(self.collect_share, (int, float)) and 0 < self.collect_share < 1):
             raise ValueError(f"train collect_share={self.collect_share!r} must be a fraction in (0, 1)")
 
@@ -127,9 +129,15 @@ def _blame(err: Exception, flags: dict[str, str], config_path: str | None) -> st
 def load_config_file(path: str):
     """The JSON in a `--config_path` file; an unreadable or malformed file is refused by its path."""
     try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as err:
+        data = read_json(path)
+    except (OSError, ValueError) as err:
         raise ValueError(f"--config_path={path}: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"--config_path={path}: a config file is a JSON mapping of train fields, got "
+                         f"{type(data).__name__}")
+    if not isinstance(data.get("policy", {}), dict):
+        raise ValueError(f"--config_path={path}: 'policy' must be a mapping of policy fields, got {data['policy']!r}")
+    return data
 
 
 def parse_train_flags(argv: list[str]) -> TrainConfig:
@@ -141,7 +149,7 @@ def parse_train_flags(argv: list[str]) -> TrainConfig:
     file_policy: dict = {}
     if config_path:
         data = load_config_file(config_path)
-        file_policy = data.get("policy") or {} if isinstance(data, dict) else {}
+        file_policy = data.get("policy") or {}
     args = list(argv)
     if "policy.type" not in flags and "type" not in file_policy:
         args.append(f"--policy.type={DEFAULT_POLICY}")

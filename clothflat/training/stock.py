@@ -18,6 +18,7 @@ from pathlib import Path
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import EPISODES_META
 from clothflat.data.view import write_view
+from clothflat.jsonfiles import read_jsonl
 from clothflat.training.flags import flag_map, load_config_file
 
 STOCK_TYPES = ("tdmpc", "act", "diffusion", "vqbet")
@@ -29,10 +30,7 @@ def _preset(flags: dict[str, str]) -> dict:
     path = flags.get("config_path")
     if not path:
         return {}
-    data = load_config_file(path)
-    if not isinstance(data, dict):
-        raise ValueError(f"--config_path={path}: expected a JSON object")
-    return data
+    return load_config_file(path)
 
 
 def stock_type(argv: list[str]) -> str | None:
@@ -56,7 +54,7 @@ def ensure_view(root: Path, camera: str) -> Path:
 
 def selected_episodes(root: Path, policies: list[str] | None) -> list[int]:
     """Train-split episode indices, only those acted by `policies` when given (unknown names refused)."""
-    records = [json.loads(line) for line in (root / EPISODES_META).read_text().splitlines() if line.strip()]
+    records = read_jsonl(root / EPISODES_META)
     if policies is not None:
         unknown = sorted(set(policies) - {r["policy"] for r in records})
         if unknown:

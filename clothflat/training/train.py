@@ -19,11 +19,16 @@ from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.jsonfiles import read_json
 from clothflat.training import distributed
 from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
 
 CHECKPOINTS = "checkpoints"
+# what a resumed run may set otherwise than the run it resumes (also every collect_* field: the planner in
+# the loop can start at a resume), everything else must match
+RESUMABLE = frozenset({"steps", "time_budget_s", "log_freq", "save_freq", "eval_freq", "eval_episodes",
+                       "output_dir", "resume"})
 
 
 def native_bf16_cpu(cpuinfo: Path = Path("/proc/cpuinfo")) -> bool | None:
@@ -38,7 +43,7 @@ def native_bf16_cpu(cpuinfo: Path = Path("/proc/cpuinfo")) -> bool | None:
 
 def train_split(root: Path) -> np.ndarray | None:
     """Episode indices of the dataset's train split (info.json `splits`), or None for all."""
-    info = json.loads((root / "meta" / "info.json").read_text())
+    info = read_json(root / "meta" / "info.json")
     span = info.get("splits", {}).get("train")
     if not span:
         return None
@@ -52,7 +57,7 @@ def dataset_layout(root: Path) -> str:
     meta = Path(root) / CLOTHFLAT_META
     if not meta.exists():
         raise FileNotFoundError(f"{root} has no {CLOTHFLAT_META}: not a complete clothflat dataset")
-    return json.loads(meta.read_text()).get("layout", "sequence")
+    return read_json(meta).get("layout", "sequence")
 
 
 def make_policy(config, device: str):
@@ -96,6 +101,17 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
     return ckpt
 
 
+def resume_changes(saved: dict, now: dict) -> list[str]:
+    """The training settings (`name=saved -> now`) in which a resumed run differs from the one it resumes,
+    except those a resumed run may change (RESUMABLE, and the policy's device)."""
+    saved, now = (json.loads(json.dumps(d, default=str)) for d in (saved, now))  # tuples as lists, as saved
+    flat = [(k, v) for k, v in saved.items() if k != "policy"] + \
+        [(f"policy.{k}", v) for k, v in (saved.get("policy") or {}).items() if k != "device"]
+    current = {**now, **{f"policy.{k}": v for k, v in (now.get("policy") or {}).items()}}
+    return [f"{k}={v!r} -> {current.get(k)!r}" for k, v in flat
+            if k not in RESUMABLE and not k.startswith("collect_") and current.get(k) != v]
+
+
 def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
     """Train and return the output folder; `evaluate(policy, step) -> dict` runs every `eval_freq`."""
 
@@ -107,8 +123,13 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     if cfg.resume:
         if not last.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {last}")
+        changed = resume_changes(read_json(last / "pretrained_model" / "train_config.json"), cfg.to_dict())
+        if changed:
+            raise ValueError(f"--resume: {', '.join(changed)} differ from the run in {out}; resume it as it "
+                             f"was started (only {', '.join(sorted(RESUMABLE))} and policy.device may change) "
+                             f"or train into another --output_dir")
         policy = get_policy_class(cfg.policy.type).from_pretrained(last / "pretrained_model").to(device)
-        start = json.loads((last / "training_state" / "training_step.json").read_text())["step"]
+        start = read_json(last / "training_state" / "training_step.json")["step"]
     else:
         if last.exists():
             raise ValueError(f"{out} already holds checkpoints; pass --resume=true or another --output_dir")

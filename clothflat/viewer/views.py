@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.env.coverage import normalised_improvement
 from clothflat.eval.runner import make_actor
+from clothflat.jsonfiles import read_json
 from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
 from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
 
@@ -64,7 +64,7 @@ def replay_rollout(result: dict, index: int) -> dict:
 
 def view_rollout(result_path: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log an evaluation rollout (re-simulated, so every step's images are shown)."""
-    result = json.loads(Path(result_path).read_text())
+    result = read_json(result_path)
     episode = replay_rollout(result, index)
     e = result["episodes"][index]
     rec = open_recording(f"rollout-{result['label']}-{index}", save)

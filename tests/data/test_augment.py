@@ -69,3 +69,7 @@ def test_materialised_augmentation_keeps_actions_on_the_cloth(dataset, tmp_path)
     assert np.asarray(augmented.arrays["mask"])[np.flatnonzero(moved), rows, cols].mean() > 0.9
     with pytest.raises(ValueError, match="copies"):
         augment_dataset(dataset, tmp_path / "x", copies=9, version="v0.3.0")
+    for same_or_older in ("v0.1.0", "v0.0.9"):  # the source's version is 0.1.0
+        with pytest.raises(ValueError, match=f"--version {same_or_older[1:]}: .*after its source's 0.1.0"):
+            augment_dataset(dataset, tmp_path / "y", copies=2, version=same_or_older)
+    assert not (tmp_path / "y").exists()

@@ -1,12 +1,16 @@
 import json
 import shutil
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+
 import numpy as np
 import pytest
 
 from clothflat.cli import main
 from clothflat.data.cache import build_cache
 from clothflat.data.check import check_dataset
+from clothflat.data.hub import PublishError, push
 
 
 def test_cache_matches_stock_lerobot_frames(dataset):
@@ -57,3 +61,49 @@ def test_check_passes_a_good_dataset_and_flags_damage(dataset, tmp_path, capsys)
     with pytest.raises(SystemExit) as exit_info:
         main(["dataset", "check", str(damaged)])
     assert exit_info.value.code == 1 and "PROBLEM" in capsys.readouterr().out
+
+
+def _copy_with_actions(dataset, out, change):
+    """A copy of `dataset` whose data parquet's action column is change(actions)."""
+    shutil.copytree(dataset, out)
+    path = next((out / "data").rglob("*.parquet"))
+    table = pq.read_table(path)
+    actions = np.asarray(table.column("action").to_pylist(), dtype=np.float32)
+    column = pa.array(change(actions).tolist(), type=table.schema.field("action").type)
+    pq.write_table(table.set_column(table.schema.get_field_index("action"), "action", column), path)
+    return out
+
+
+def test_actions_outside_the_box_or_not_finite_are_found(dataset, tmp_path):
+    def stretch(a):
+        a[0, 0] = 1.7
+        return a
+
+    def poison(a):
+        a[3, 1] = np.nan
+        return a
+
+    outside = _copy_with_actions(dataset, tmp_path / "outside", stretch)
+    assert "1 action values outside [-1, 1]" in check_dataset(outside)["problems"]
+    with pytest.raises(PublishError, match=r"outside \[-1, 1\]"):
+        push(outside, "lab/unit", "v0.1.0", remote=str(tmp_path / "mirror"))
+    assert not (tmp_path / "mirror").exists()  # nothing published
+    poisoned = _copy_with_actions(dataset, tmp_path / "nan", poison)
+    with pytest.raises(ValueError, match="non-finite action .*frame 3, episode 0"):
+        build_cache(poisoned)  # a NaN would otherwise surface deep inside training
+
+
+def test_a_dataset_missing_its_data_is_named_not_fetched_from_the_hub(dataset, tmp_path, capsys):
+    no_data = tmp_path / "no_data"
+    shutil.copytree(dataset, no_data)
+    shutil.rmtree(no_data / "data")
+    assert any("lacks data/*.parquet" in p for p in check_dataset(no_data)["problems"])
+    with pytest.raises(FileNotFoundError, match=r"lacks data/\*\.parquet"):
+        build_cache(no_data)
+    with pytest.raises(PublishError, match="not published.*data"):
+        push(no_data, "lab/unit", "v0.1.0", remote=str(tmp_path / "mirror"))
+    (no_data / "meta" / "info.json").write_text("{ not json")
+    assert main(["dataset", "check", str(no_data)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{no_data / 'meta' / 'info.json'} is not valid JSON" in err
+    assert len(err.splitlines()) == 1

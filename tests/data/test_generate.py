@@ -65,6 +65,14 @@ def test_a_non_empty_output_needs_resume(dataset, recipe, tmp_path):
         generate(recipe, tmp_path, progress=False)
     assert (tmp_path / "x").read_text() == "precious"
     assert generate(recipe, dataset, progress=False) == dataset  # finished: nothing to redo
+    plan = tmp_path / "damaged" / SHARDS / "plan.json"
+    plan.parent.mkdir(parents=True)
+    plan.write_text("{}")
+    with pytest.raises(ValueError, match="plan.json is damaged"):
+        generate(recipe, plan.parent.parent, resume=True, progress=False)
+    assert plan.read_text() == "{}"  # left as it was
+    with pytest.raises(ValueError, match="is a file"):
+        generate(recipe, tmp_path / "x", resume=True, progress=False)
 
 
 def test_two_local_workers_give_the_same_bytes(dataset, recipe, tmp_path):

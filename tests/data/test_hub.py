@@ -94,3 +94,21 @@ def test_unreachable_hub_gives_a_one_line_error(dataset, tmp_path, monkeypatch, 
     code = main(["dataset", "push", str(dataset), "lab/unit", "--version", "v0.1.0"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "Hugging Face Hub" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("repo_id", ["../../escape", "lab/unit/../../x", "bad repo", "noslash", "/abs/path"])
+def test_a_repo_id_that_is_not_owner_name_is_refused(dataset, tmp_path, repo_id):
+    with pytest.raises(ValueError, match="not owner/name"):
+        push(dataset, repo_id, "v0.1.0", remote=str(tmp_path / "mirror"))
+    with pytest.raises(ValueError, match="not owner/name"):
+        pull(repo_id, "v0.1.0", tmp_path / "out", remote=str(tmp_path / "mirror"))
+    assert not (tmp_path / "mirror").exists() and not (tmp_path.parent / "escape").exists()
+
+
+def test_an_s3_mirror_that_cannot_be_reached_is_one_named_error(dataset, tmp_path, s3_server):
+    missing = "s3://no-such-bucket/mirror"
+    with pytest.raises(PublishError, match="S3 mirror s3://no-such-bucket/mirror: .*NoSuchBucket"):
+        push(dataset, "lab/unit", "v0.1.0", remote=missing)
+    with pytest.raises(PublishError, match="S3 mirror s3://no-such-bucket/mirror"):
+        pull("lab/unit", "v0.1.0", tmp_path / "out", remote=missing)
+    assert not (tmp_path / "out").exists()

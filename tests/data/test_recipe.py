@@ -38,6 +38,14 @@ def _with(path, value):
     (("colour",), "red", "colour"),
     (("env",), {"resolution": 1}, "env"),
     (("states",), "eval", "states"),
+    (("steps",), True, "steps"),  # a bool is not an int here
+    (("groups", 0, "episodes"), True, "groups[0].episodes"),
+    (("groups", 0, "policies", 0, "fraction"), True, "groups[0].policies[0].fraction"),
+    (("image_keys",), "rgb", "image_keys"),
+    (("image_keys",), 5, "image_keys"),
+    (("env",), {"image_size": 64.5}, "env"),
+    (("env",), {"edge_solref": [1]}, "env"),
+    (("env",), {"friction": -1}, "env"),
 ])
 def test_malformed_recipes_fail_naming_the_field(path, value, field):
     with pytest.raises(RecipeError) as err:
@@ -88,3 +96,23 @@ def test_a_slice_keeps_the_mixtures_proportions(full_name, slice_name, factor):
     a, b = shares(full), shares(slice_)
     assert a.keys() == b.keys()
     assert max(abs(a[k] - b[k]) for k in a) < 0.002, {k: (a[k], b[k]) for k in a}
+
+
+@pytest.mark.parametrize("params, fragment", [({"foo": 1}, "foo"), ({"noise": "lots"}, "lots")])
+def test_policy_params_are_checked_when_the_recipe_is_parsed(params, fragment):
+    data = copy.deepcopy(SMALL_RECIPE)
+    data["groups"][0]["policies"][0]["params"] = params
+    with pytest.raises(RecipeError, match=rf"groups\[0\]\.policies\[0\]\.params.*{fragment}"):
+        parse_recipe(data)  # the shipped registry: each named policy is built once with the params
+
+
+def test_a_folder_named_like_a_shipped_recipe_does_not_shadow_it(tmp_path, monkeypatch):
+    (tmp_path / "tiny").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_recipe("tiny").name == "tiny"
+    (tmp_path / "folder.yaml").mkdir()
+    with pytest.raises(FileNotFoundError, match="a folder"):
+        load_recipe("folder.yaml")
+    (tmp_path / "binary.yaml").write_bytes(bytes(range(128, 256)))
+    with pytest.raises(RecipeError, match="binary.yaml is not text"):
+        load_recipe(tmp_path / "binary.yaml")

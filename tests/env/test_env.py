@@ -4,7 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import clothflat  # noqa: F401  (registers the env)
-from clothflat.env import ClothConfig, ClothFlattenEnv
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.camera import pixel_to_index, pixel_to_world, world_to_pixel
 from clothflat.env.cloth import SimulationDiverged
 
@@ -114,6 +114,10 @@ def test_random_actions_keep_the_simulation_finite(env, actions):
         ([1.5, 0.0, 0.0, 0.0], "1.5"),
         ([0.0, 0.0, 0.0, -1.01], "-1.01"),
         ([0.0, 0.0, 0.0], "shape"),
+        (["0.1", "0.2", "0.3", "0.4"], "real numbers"),
+        ([True, False, True, False], "real numbers"),
+        ([1j, 0, 0, 0], "real numbers"),
+        ({"pick": 1}, "real numbers"),
     ],
 )
 def test_bad_actions_raise_and_leave_the_state_unchanged(env, action, fragment):
@@ -246,6 +250,18 @@ def test_configuration_changes_the_cloth():
         ClothConfig.from_dict({"bogus": 1})
 
 
+@pytest.mark.parametrize("field, value, fragment", [
+    ("image_size", 64.5, "not an integer"), ("max_steps", True, "not an integer"),
+    ("resolution", "25", "not an integer"), ("size", float("inf"), "not a finite number"),
+    ("self_collision", "yes", "not true or false"), ("edge_solref", (1.0,), "not a pair"),
+    ("grasp_tie_band", -1.0, "out of range"), ("release_height", 0.2, "out of range"),
+])
+def test_a_cloth_config_value_of_the_wrong_type_or_range_is_named(field, value, fragment):
+    with pytest.raises(ValueError, match=rf"ClothConfig\.{field}=.*{fragment}"):
+        ClothConfig(**{field: value})
+    assert ClothConfig.from_dict({**ClothConfig().to_dict(), "edge_solref": [0.01, 1]}).edge_solref == (0.01, 1)
+
+
 def test_a_diverging_crumple_is_redrawn_from_the_same_seed(monkeypatch):
     from clothflat.env import crumple as crumple_module
     from clothflat.env.cloth import ClothSim
@@ -264,3 +280,14 @@ def test_a_diverging_crumple_is_redrawn_from_the_same_seed(monkeypatch):
     monkeypatch.setattr(crumple_module, "_crumple_once", first_fails)
     params = crumple_module.crumple(sim, np.random.default_rng(3))
     assert params["attempt"] == 1 and sim.divergences == 1 and np.isfinite(sim.vertices()).all()
+
+
+def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_wrong(env):
+    qpos = np.asarray(load_states("eval")[0]["qpos"], dtype=np.float64)
+    env.reset(options={"state": {"qpos": qpos}})
+    with pytest.raises(ValueError, match="got shape"):
+        env.reset(options={"state": {"qpos": qpos[:-1]}})
+    poisoned = qpos.copy()
+    poisoned[[3, 7]] = np.nan
+    with pytest.raises(ValueError, match="2 non-finite joint positions"):
+        env.reset(options={"state": {"qpos": poisoned}})

@@ -73,3 +73,7 @@ def test_states_build_command_prints_counts(tmp_path, capsys):
     assert "saved 4 states" in text and "tier" in text
     assert len(StateBank.load(out)) == 4
     assert main(["states", "build", "--count", "4", "--eval-count", "9", "--out", str(out)]) == 2
+    for flags, fragment in ((["--out", str(tmp_path)], "a folder is there"), (["--bins", "a:b"], "--bins 'a:b'"),
+                            (["--bins", "0:2,nan:nan"], "finite"), (["--workers", "0"], "--workers 0")):
+        assert main(["states", "build", "--count", "4", "--eval-count", "2", "--out", str(out), *flags]) == 2
+        assert fragment in capsys.readouterr().err

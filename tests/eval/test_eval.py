@@ -135,3 +135,47 @@ def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it():
     assert [e["nc"] for e in default["episodes"]] != [e["nc"] for e in fast["episodes"]]
     with pytest.raises(ValueError, match="'quick'"):
         evaluate("mask-random", episodes=1, steps=1, physics="quick")
+
+
+@pytest.mark.parametrize("flags, fragment", [
+    (["--episodes", "0"], "episodes=0"), (["--episodes", "-1"], "episodes=-1"), (["--steps", "0"], "steps=0"),
+    (["--workers", "0"], "workers=0"), (["--seed", "-1"], "seed=-1"),
+])
+def test_cli_refuses_counts_below_one_before_any_work(flags, fragment, tmp_path, capsys):
+    assert main(["eval", "--policy", "oracle", *flags, "--out", str(tmp_path / "o")]) == 2
+    assert fragment in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_cli_refuses_an_output_that_is_a_file_before_evaluating(tmp_path, capsys, monkeypatch):
+    taken = tmp_path / "taken"
+    taken.write_text("keep me")
+    ran = []
+    monkeypatch.setattr("clothflat.eval.evaluate.make_actor", lambda *a, **k: ran.append(a))
+    assert main(["eval", "--policy", "oracle", "--episodes", "1", "--out", str(taken)]) == 2
+    assert "a file is there" in capsys.readouterr().err and ran == [] and taken.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("content", ["", "[1, 2]", "{}", '{"summary": {"all": {}}}'])
+def test_report_names_a_file_that_is_not_a_result(content, tmp_path, capsys):
+    bad = tmp_path / "result.json"
+    bad.write_text(content)
+    assert main(["report", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(bad) in err and len(err.splitlines()) == 1
+
+
+def test_a_damaged_checkpoint_is_named(tmp_path, capsys):
+    import shutil
+
+    from clothflat.policies.pretrained import resolve_pretrained
+
+    damaged = tmp_path / "ckpt"
+    shutil.copytree(resolve_pretrained("pretrained:cpu-small"), damaged)
+    weights = damaged / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:50])
+    assert main(["eval", "--policy", str(damaged), "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"checkpoint {damaged} cannot be loaded" in err and len(err.splitlines()) == 1
+    (damaged / "config.json").write_text("{ not json")
+    assert main(["eval", "--policy", str(damaged), "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
+    assert f"{damaged / 'config.json'} is not valid JSON" in capsys.readouterr().err

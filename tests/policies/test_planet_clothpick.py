@@ -163,6 +163,14 @@ def test_resumed_training_matches_an_uninterrupted_run(dataset, tmp_path):
         assert torch.equal(pa, pb), name
     with pytest.raises(ValueError, match="resume"):
         train(parse_train_flags([*common, "--steps=4", f"--output_dir={tmp_path / 'a'}"]), progress=False)
+    # a resume that would train on other data or another model is refused, naming what changed
+    for flag, fragment in ((f"--dataset.root={tmp_path}", "dataset_root="),
+                           ("--policy.hidden=48", "policy.hidden=32 -> 48")):
+        with pytest.raises(ValueError, match=rf"--resume: .*{fragment}"):
+            train(parse_train_flags([*common, "--steps=6", f"--output_dir={tmp_path / 'b'}", "--resume=true", flag]),
+                  progress=False)
+    assert json.loads((tmp_path / "b" / "checkpoints" / "last" / "training_state" / "training_step.json")
+                      .read_text())["step"] == 4  # nothing trained
 
 
 def test_bad_flags_and_configs_name_the_value():
@@ -250,6 +258,8 @@ def test_diagnose_command_overrides_the_belief_of_a_checkpoint(dataset, tmp_path
     assert figures["reset"]["change_mse"] != figures["filter"]["change_mse"]
     with pytest.raises(SystemExit):
         main(["diagnose", ckpt, "--dataset", str(dataset), "--belief", "sometimes"])
+    assert main(["diagnose", "oracle", "--dataset", str(dataset)]) == 2  # a scripted policy has no world model
+    assert main(["diagnose", ckpt, "--dataset", str(dataset), "--episodes", "0"]) == 2
 
 
 def test_stock_lerobot_eval_runs_a_checkpoint_on_the_registered_env(dataset, tmp_path):

@@ -180,8 +180,15 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         if self.stop_mask_scale is not None:
             self.check_fields(positive=("stop_mask_scale",))
         positive = {"sequence_length": 2, "population": 2, "iterations": 1, "horizon": 1, "deter": 1, "stoch": 1,
-                    "classes": 2, "head_layers": 1}
-        self.check_fields(integers=positive)
+                    "classes": 2, "head_layers": 1, "hidden": 1, "embedding": 1, "cnn_depth": 1, "bit_depth": 1,
+                    "overshooting_distance": 0, "overshooting_warmup": 0, "seed": 0}
+        self.check_fields(integers=positive, fractions=("kl_balance", "elite_fraction"),
+                          positive=("min_std", "optimizer_lr", "optimizer_eps", "grad_clip_norm", "elite_fraction"),
+                          ranges={name: (0, math.inf) for name in (
+                              "observation_scale", "reward_scale", "kl_scale", "free_nats", "overshooting_kl_scale",
+                              "prior_reward_scale", "observation_noise", "planner_stop_std")})
+        if self.bit_depth > 8:
+            raise ValueError(f"planet_clothpick bit_depth={self.bit_depth} must be at most 8 (the images' bits)")
 
     @property
     def input_keys(self) -> tuple[str, ...]:

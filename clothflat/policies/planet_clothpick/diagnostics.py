@@ -9,19 +9,19 @@ steps the paper's reward does not penalise or reward with a constant.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from clothflat.data.cache import build_cache, to_lerobot_batch
+from clothflat.jsonfiles import read_json
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
 from clothflat.policies.planet_clothpick.world_model import to_model_images
 
 
 def held_out_episodes(root: Path, split: str) -> np.ndarray | None:
-    info = json.loads((root / "meta" / "info.json").read_text())
+    info = read_json(root / "meta" / "info.json")
     span = info.get("splits", {}).get(split)
     if span is None:
         return None
