@@ -171,7 +171,12 @@ def _report(args: argparse.Namespace) -> None:
     if args.out:
         out_folder(args.out, "--out")
     results = load_results(args.results)
-    groups = list(results[0]["summary"])
+    groups = [g for g in results[0]["summary"] if all(g in r["summary"] for r in results)]
+    states = [(r["config"].get("bank_hash"), sorted(e["bank_index"] for e in r["episodes"])) for r in results]
+    if any(s != states[0] for s in states[1:]):
+        print(f"clothflat: note: the results cover different states (their episode counts: "
+              f"{', '.join(str(len(s[1])) for s in states)}); the do-nothing rows are those of "
+              f"{args.results[0]}", file=sys.stderr)
     text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
     print(text)
     if args.out:

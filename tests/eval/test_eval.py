@@ -96,6 +96,18 @@ def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path
     assert (tmp_path / "r" / "report.png").exists()
     tier2 = markdown_table([oracle_result], "tier 2")
     assert tier2.count("\n") == 3 and "| do nothing (initial NC) | 1 |" in tier2
+    assert "different states" not in capsys.readouterr().err  # the same five states
+
+
+def test_report_of_results_on_different_states_says_so_and_keeps_the_shared_tiers(oracle_result, tmp_path, capsys):
+    a = write_result(oracle_result, tmp_path / "a")["json"]
+    first = oracle_result["episodes"][:1]  # one tier-0 episode
+    fewer = {**oracle_result, "label": "fewer", "episodes": first, "summary": summarise(first)}
+    b = write_result(fewer, tmp_path / "b")["json"]
+    assert main(["report", str(a), str(b)]) == 0
+    captured = capsys.readouterr()
+    assert "different states (their episode counts: 5, 1)" in captured.err
+    assert "### tier 0" in captured.out and "### tier 3" not in captured.out and "### all" in captured.out
 
 
 def test_cli_refuses_planner_options_for_scripted_policies(capsys):
