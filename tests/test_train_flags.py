@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import torch
 from lerobot.configs.policies import PreTrainedConfig
 
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
@@ -73,3 +74,9 @@ def test_config_file_errors_name_the_file(tmp_path):
         bad.write_text(content)
         with pytest.raises(ValueError, match=f"--config_path={bad}: .*{fragment}"):
             parse_train_flags(["--dataset.root=d", f"--config_path={bad}"])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is here: cuda is a valid choice")
+def test_cuda_without_a_cuda_device_is_refused_not_swapped_for_the_cpu():
+    with pytest.raises(ValueError, match="--policy.device=cuda: torch finds no CUDA device"):
+        parse_train_flags(["--dataset.root=d", "--policy.device=cuda"])

@@ -10,6 +10,7 @@ import re
 from dataclasses import dataclass, field
 
 import draccus
+import torch
 from draccus.utils import DecodingError, DraccusException
 from lerobot.configs.policies import PreTrainedConfig
 
@@ -150,6 +151,9 @@ def parse_train_flags(argv: list[str]) -> TrainConfig:
     if config_path:
         data = load_config_file(config_path)
         file_policy = data.get("policy") or {}
+    device = str(flags.get("policy.device", file_policy.get("device", "")))
+    if device.startswith("cuda") and not torch.cuda.is_available():  # LeRobot would train on the CPU instead
+        raise ValueError(f"--policy.device={device}: torch finds no CUDA device on this machine")
     args = list(argv)
     if "policy.type" not in flags and "type" not in file_policy:
         args.append(f"--policy.type={DEFAULT_POLICY}")
