@@ -1,6 +1,7 @@
 """`clothflat train`'s flags, parsed with draccus: any registered policy type, presets, errors that name the flag."""
 
 import json
+import os
 
 import pytest
 import torch
@@ -80,3 +81,14 @@ def test_config_file_errors_name_the_file(tmp_path):
 def test_cuda_without_a_cuda_device_is_refused_not_swapped_for_the_cpu():
     with pytest.raises(ValueError, match="--policy.device=cuda: torch finds no CUDA device"):
         parse_train_flags(["--dataset.root=d", "--policy.device=cuda"])
+
+
+def test_a_resume_may_change_only_the_run_length_and_logging():
+    from clothflat.training.train import resume_changes
+
+    saved = parse_train_flags(["--dataset.root=data/x", "--steps=4", "--policy.hidden=32"]).to_dict()
+    same_run = parse_train_flags([f"--dataset.root={os.path.abspath('data/x')}", "--steps=9", "--log_freq=3",
+                                  "--policy.hidden=32", "--resume=true"]).to_dict()
+    assert resume_changes(saved, same_run) == []  # a dataset path spelled otherwise is the same folder
+    other = parse_train_flags(["--dataset.root=data/y", "--steps=9", "--batch_size=8", "--policy.hidden=32"])
+    assert resume_changes(saved, other.to_dict()) == ["dataset_root='data/x' -> 'data/y'", "batch_size=16 -> 8"]

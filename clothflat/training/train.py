@@ -104,12 +104,17 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
 def resume_changes(saved: dict, now: dict) -> list[str]:
     """The training settings (`name=saved -> now`) in which a resumed run differs from the one it resumes,
     except those a resumed run may change (RESUMABLE, and the policy's device)."""
+    def same(key: str, a, b) -> bool:  # dataset folders compare as resolved paths
+        if key in ("dataset_root", "siblings_root") and a and b:
+            return Path(a).resolve() == Path(b).resolve()
+        return a == b
+
     saved, now = (json.loads(json.dumps(d, default=str)) for d in (saved, now))  # tuples as lists, as saved
     flat = [(k, v) for k, v in saved.items() if k != "policy"] + \
         [(f"policy.{k}", v) for k, v in (saved.get("policy") or {}).items() if k != "device"]
     current = {**now, **{f"policy.{k}": v for k, v in (now.get("policy") or {}).items()}}
     return [f"{k}={v!r} -> {current.get(k)!r}" for k, v in flat
-            if k not in RESUMABLE and not k.startswith("collect_") and current.get(k) != v]
+            if k not in RESUMABLE and not k.startswith("collect_") and not same(k, v, current.get(k))]
 
 
 def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
