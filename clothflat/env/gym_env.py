@@ -83,9 +83,7 @@ class ClothFlattenEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
-        unknown = sorted(set(options) - {"state"})
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}: the one option is 'state' (a stored state)")
+        # other keys are wrappers' own (lerobot-eval passes `lerobot_new_rollout`): ignored, as Gymnasium does
         state = options.get("state")
         if state is None:
             crumple(self.sim, self.np_random, self.crumple_config)

@@ -291,8 +291,3 @@ def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_w
     poisoned[[3, 7]] = np.nan
     with pytest.raises(ValueError, match="2 non-finite joint positions"):
         env.reset(options={"state": {"qpos": poisoned}})
-
-
-def test_an_unknown_reset_option_is_refused(env):
-    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['foo'\]"):
-        env.reset(options={"foo": 1})
