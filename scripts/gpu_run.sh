@@ -61,7 +61,6 @@ else
   export PYTHONPATH="$repo${PYTHONPATH:+:$PYTHONPATH}"
 fi
 export MUJOCO_GL=egl PYTHONUNBUFFERED=1 HF_HUB_OFFLINE=1 TOKENIZERS_PARALLELISM=false
-ldconfig -p 2>/dev/null | grep -q 'libEGL.so' || echo "warning: no libEGL found: carry .gl (device README)"
 cf() { "$py" -m clothflat.cli "$@"; }
 "$py" -c 'import clothflat, lerobot, mujoco, datasets, gymnasium, torch; print("imports ok: torch", torch.__version__)'
 # Fail in seconds, not after the training, where MuJoCo cannot render headless here

@@ -12,12 +12,12 @@ from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
 
 import clothflat
 from clothflat.data.lerobot_io import (
-    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table,
+    CLOTHFLAT_META, EPISODES_META, MERGED_ENTRIES, SHARDS, policy_table, read_episode_table,
 )
 from clothflat.data.concat import concat_shards
 from clothflat.data.recipe import Recipe
 from clothflat.data.siblings import LAYOUT as SIBLING_LAYOUT, LAYOUT_NOTE as SIBLING_NOTE
-from clothflat.jsonfiles import read_json, read_jsonl, write_json
+from clothflat.jsonfiles import read_json, write_json
 
 MERGE_TMP = ".merge.tmp"
 
@@ -43,7 +43,7 @@ def merge_shards(recipe: Recipe, out: Path, report=print) -> Path:
     merge_s = time.perf_counter() - began
     records = []
     for shard in shards:
-        records += read_jsonl(shard / EPISODES_META)
+        records += read_episode_table(shard)
     (tmp / EPISODES_META).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
     _set_splits(tmp, recipe)
     _canonical_json(tmp / "meta" / "stats.json")

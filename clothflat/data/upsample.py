@@ -31,7 +31,7 @@ def augment_dataset(root: str | Path, out: str | Path, copies: int, version: str
         raise ValueError(f"output folder {out} is not empty")
     version = normalise_version(version).removeprefix("v")
     meta = read_json(root / CLOTHFLAT_META)
-    source = str(meta["version"]).removeprefix("v")
+    source = normalise_version(meta["version"]).removeprefix("v")
     if tuple(map(int, version.split("."))) <= tuple(map(int, source.split("."))):
         raise ValueError(f"--version {version}: the augmented dataset is new content under {meta['name']!r}, so "
                          f"its version must come after its source's {source}")

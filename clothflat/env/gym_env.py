@@ -17,8 +17,8 @@ from clothflat.env.rewards import get_reward
 
 def validate_action(action: Any) -> np.ndarray:
     """The action as float64 (4,), or a ValueError naming what is wrong with it."""
-    raw = np.asarray(action) if not isinstance(action, (str, bytes, dict)) else np.asarray(None)
-    if raw.dtype.kind not in "iuf":  # numbers only: no strings, bools, complex values or objects
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "iuf":  # numbers only: no strings, bools, complex values or objects (a dict)
         raise ValueError(f"action must be 4 real numbers (x_pick, y_pick, x_place, y_place), got {action!r}")
     a = raw.astype(np.float64)
     if a.shape != (4,):

@@ -16,9 +16,8 @@ import tempfile
 from pathlib import Path
 
 from clothflat.data.hub import dataset_digest
-from clothflat.data.lerobot_io import EPISODES_META
+from clothflat.data.lerobot_io import EPISODES_META, read_episode_table
 from clothflat.data.view import write_view
-from clothflat.jsonfiles import read_jsonl
 from clothflat.training.flags import flag_map, load_config_file
 
 STOCK_TYPES = ("tdmpc", "act", "diffusion", "vqbet")
@@ -54,7 +53,7 @@ def ensure_view(root: Path, camera: str) -> Path:
 
 def selected_episodes(root: Path, policies: list[str] | None) -> list[int]:
     """Train-split episode indices, only those acted by `policies` when given (unknown names refused)."""
-    records = read_jsonl(root / EPISODES_META)
+    records = read_episode_table(root)
     if policies is not None:
         unknown = sorted(set(policies) - {r["policy"] for r in records})
         if unknown:
