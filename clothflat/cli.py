@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import clothflat
+from clothflat.paths import out_file, out_folder
 
 
 def _states_build(args: argparse.Namespace) -> None:
@@ -122,22 +123,12 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
         from clothflat.training.flags import parse_train_flags
         from clothflat.training.train import train
 
-        out = train(parse_train_flags(extra))
+        cfg = parse_train_flags(extra)
+        out_folder(cfg.output_dir, "--output_dir")
+        out = train(cfg)
     if os.environ.get("RANK", "0") != "0":
         return  # under torchrun, rank 0 reports
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
-
-
-def out_folder(path: str | Path, flag: str) -> None:
-    """Refuse, before any work, an output folder that is an existing file."""
-    if Path(path).exists() and not Path(path).is_dir():
-        raise ValueError(f"{flag} {path}: a file is there; give a folder")
-
-
-def out_file(path: str | Path, flag: str) -> None:
-    """Refuse, before any work, an output file that is an existing folder."""
-    if Path(path).is_dir():
-        raise ValueError(f"{flag} {path}: a folder is there; give a file")
 
 
 def key_values(values: list[str] | None) -> dict:

@@ -13,14 +13,25 @@ def write_json(path: Path, data) -> None:
     tmp.replace(path)
 
 
+def _unique_keys(pairs: list) -> dict:
+    """A JSON object's pairs as a dict, refusing a key given twice (json would keep the last silently)."""
+    mapping = {}
+    for key, value in pairs:
+        if key in mapping:
+            raise ValueError(f"key {key!r} given twice in one object")
+        mapping[key] = value
+    return mapping
+
+
 def read_json(path: str | Path):
-    """The JSON value in `path`; a missing, unreadable or malformed file raises an error naming it."""
+    """The JSON value in `path`; a missing, unreadable or malformed file (a key given twice included)
+    raises an error naming it."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing" + (" (it is a folder)" if path.is_dir() else ""))
     try:
-        return json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        return json.loads(path.read_text(), object_pairs_hook=_unique_keys)
+    except (UnicodeDecodeError, ValueError) as err:  # JSONDecodeError is a ValueError
         raise ValueError(f"{path} is not valid JSON: {err}") from None
 
 

@@ -15,6 +15,11 @@ def test_round_trip_and_errors_name_the_file(tmp_path):
     path.write_bytes(b"\xff\xfe")
     with pytest.raises(ValueError, match=rf"{path} is not valid JSON"):
         read_json(path)
+    path.write_text('{"steps": 3, "policy": {"deter": 8}, "steps": 5}')  # json alone keeps steps 5 silently
+    with pytest.raises(ValueError, match=rf"{path} is not valid JSON: key 'steps' given twice"):
+        read_json(path)
+    path.write_text('{"a": {"b": 1}, "c": {"b": 2}}')  # the same key in two objects is no duplicate
+    assert read_json(path) == {"a": {"b": 1}, "c": {"b": 2}}
     with pytest.raises(FileNotFoundError, match=rf"{tmp_path / 'none.json'} is missing"):
         read_json(tmp_path / "none.json")
     with pytest.raises(FileNotFoundError, match="it is a folder"):

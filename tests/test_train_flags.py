@@ -56,11 +56,15 @@ def test_lerobot_flags_are_accepted():
     ("--log_freq=0", r"log_freq=0 must be an integer >= 1"),
     ("--save_freq=0", r"save_freq=0 must be an integer >= 1"),
     ("--seed=-1", r"seed=-1 must be an integer >= 0"),
+    ("--policy.inputs=thermal", r"--policy\.inputs=thermal: .*unknown image key 'thermal'"),
+    ("--policy.outputs=rgb+x", r"--policy\.outputs=rgb\+x: .*unknown image key 'x'"),
     ("--time_budget_s=-5", r"time_budget_s=-5.0 must be >= 0"),
 ])
 def test_errors_name_the_flag_and_value(flag, message):
     with pytest.raises(ValueError, match=message):
         parse_train_flags(["--dataset.root=d", flag])
+    with pytest.raises(ValueError, match=message):  # a flag's value is blamed on the flag, not on the preset
+        parse_train_flags(["--dataset.root=d", "--config_path=policies/cpu-tiny.json", flag])
 
 
 def test_config_file_errors_name_the_file(tmp_path):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from clothflat.data.lerobot_io import CLOTHFLAT_META, open_local_dataset, read_episode_table
+from clothflat.data.lerobot_io import CLOTHFLAT_META, UnreadableDataset, open_local_dataset, read_episode_table
 from clothflat.data.recipe import parse_recipe
 from clothflat.jsonfiles import read_json
 
@@ -65,7 +65,8 @@ def check_dataset(root: str | Path) -> dict:
             problems.append("the last frame is not a terminal observation")
     except Exception as err:  # noqa: BLE001 - any failure of the stock loader is a finding
         loaded = {}
-        problems.append(f"stock LeRobotDataset failed to load: {type(err).__name__}: {err}")
+        reason = err.reason if isinstance(err, UnreadableDataset) else f"{type(err).__name__}: {err}"
+        problems.append(f"stock LeRobotDataset failed to load: {reason}")
     fractions = {k: v / max(len(episodes), 1) for k, v in sorted(actual.items())}
     return {"root": str(root), "version": meta["version"], "episodes": len(episodes),
             "frames": info["total_frames"], "policy_fractions": fractions, "nan": nan_counts, "stock_load": loaded,

@@ -169,9 +169,18 @@ def missing_parts(root: str | Path) -> list[str]:
     return [name for name, present in parts.items() if not present]
 
 
+class UnreadableDataset(ValueError):
+    """LeRobot failed to read a dataset on disk; `reason` is its own error, as `Type: message`."""
+
+    def __init__(self, root: str | Path, reason: str):
+        self.reason = reason
+        super().__init__(f"dataset {root} cannot be read ({reason}); "
+                         f"`clothflat dataset check {root}` names the damaged file")
+
+
 def open_local_dataset(root: str | Path, name: str, **kwargs):
     """The stock LeRobotDataset of the dataset on disk at `root` (never the Hub): a missing part raises
-    FileNotFoundError and an unreadable one ValueError, each naming the dataset."""
+    FileNotFoundError and an unreadable one UnreadableDataset, each naming the dataset."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     missing = missing_parts(root)
@@ -180,8 +189,7 @@ def open_local_dataset(root: str | Path, name: str, **kwargs):
     try:
         return LeRobotDataset(f"clothflat/{name}", root=root, video_backend=VIDEO_BACKEND, **kwargs)
     except Exception as err:  # noqa: BLE001 - pyarrow, datasets and LeRobot each raise their own types
-        raise ValueError(f"dataset {root} cannot be read ({type(err).__name__}: {err}); "
-                         f"`clothflat dataset check {root}` names the damaged file") from None
+        raise UnreadableDataset(root, f"{type(err).__name__}: {err}") from None
 
 
 def read_episode_table(root: Path) -> list[dict]:

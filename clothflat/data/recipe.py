@@ -6,6 +6,7 @@ import fnmatch
 import hashlib
 import json
 import re
+from collections.abc import Hashable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -292,6 +293,24 @@ def _parse_siblings(data, require) -> SiblingSpec | None:
     return spec
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader refusing a key given twice in one mapping (safe_load keeps the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor` merges on purpose
+                continue
+            key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, Hashable):  # the safe loader refuses it below
+                continue
+            if key in seen:
+                raise yaml.constructor.ConstructorError("while reading a mapping", node.start_mark,
+                                                        f"key {key!r} given twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_recipe(path_or_name: str | Path) -> Recipe:
     """Load a recipe file, or a shipped recipe by name (tiny, small, mix56k, siblings)."""
     path = Path(path_or_name)
@@ -301,7 +320,7 @@ def load_recipe(path_or_name: str | Path) -> Recipe:
         raise FileNotFoundError(f"no recipe {path_or_name!r} (looked for {path}" +
                                 (", a folder)" if path.is_dir() else ")"))
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
     except UnicodeDecodeError as err:
         raise RecipeError(f"recipe {path} is not text: {err}") from None
     except yaml.YAMLError as err:

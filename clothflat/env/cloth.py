@@ -125,6 +125,10 @@ class ClothSim:
             raise ValueError(f"resting state must be {self.model.nq} finite joint positions, got shape {qpos.shape}")
         if not np.all(np.isfinite(qpos)):
             raise ValueError(f"resting state holds {int((~np.isfinite(qpos)).sum())} non-finite joint positions")
+        if np.abs(qpos).max(initial=0.0) > POSITION_LIMIT:  # the same bound that flags a diverged simulation
+            far = int((np.abs(qpos) > POSITION_LIMIT).sum())
+            raise ValueError(f"resting state holds {far} joint positions beyond {POSITION_LIMIT} m "
+                             f"(largest {np.abs(qpos).max():.3g}): not a cloth on this table")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.canonicalise()

@@ -18,6 +18,7 @@ from pathlib import Path
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import EPISODES_META, read_episode_table
 from clothflat.data.view import write_view
+from clothflat.paths import out_folder
 from clothflat.training.flags import flag_map, load_config_file
 
 STOCK_TYPES = ("tdmpc", "act", "diffusion", "vqbet")
@@ -78,6 +79,8 @@ def train_stock(argv: list[str]) -> Path:
     root = Path(flags["dataset.root"])
     if not (root / EPISODES_META).exists():
         raise FileNotFoundError(f"--dataset.root={root}: no {EPISODES_META}, not a complete clothflat dataset")
+    out = Path(flags.get("output_dir") or preset.get("output_dir") or "outputs/train")
+    out_folder(out, "--output_dir")
     view = ensure_view(root, options.get("view", "rgb"))
     preset["dataset"] = {**(preset.get("dataset") or {}), "repo_id": f"clothflat/{root.name}-view", "root": str(view),
                          "episodes": selected_episodes(root, options.get("policies"))}
@@ -87,7 +90,6 @@ def train_stock(argv: list[str]) -> Path:
         config.write_text(json.dumps(preset))
         cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", f"--config_path={config}", *passed]
         lines = _run_echoed(cmd, {**os.environ, "HF_HUB_OFFLINE": "1"})
-    out = Path(flags.get("output_dir") or preset.get("output_dir") or "outputs/train")
     if out.is_dir():
         (out / LOG).write_text("".join(lines))
     if lines.returncode:

@@ -11,6 +11,7 @@ from clothflat.cli import main
 from clothflat.data.cache import build_cache
 from clothflat.data.check import check_dataset
 from clothflat.data.hub import PublishError, push
+from clothflat.data.lerobot_io import UnreadableDataset, open_local_dataset
 
 
 def test_cache_matches_stock_lerobot_frames(dataset):
@@ -57,7 +58,10 @@ def test_check_passes_a_good_dataset_and_flags_damage(dataset, tmp_path, capsys)
     problems = check_dataset(damaged)["problems"]
     assert any("19 frames" in p for p in problems)
     assert any(parquet.name in p for p in problems)
-    assert any("stock LeRobotDataset failed" in p for p in problems)
+    stock = [p for p in problems if "stock LeRobotDataset failed" in p]
+    assert len(stock) == 1 and "dataset check" not in stock[0]  # the report is the check: no hint to run it
+    with pytest.raises(UnreadableDataset, match=r"cannot be read .*`clothflat dataset check .*` names the damaged"):
+        open_local_dataset(damaged, "unit")  # elsewhere the hint points at the check
     with pytest.raises(SystemExit) as exit_info:
         main(["dataset", "check", str(damaged)])
     assert exit_info.value.code == 1 and "PROBLEM" in capsys.readouterr().out

@@ -3,7 +3,7 @@ from collections import Counter
 
 import pytest
 
-from clothflat.data.recipe import RecipeError, load_recipe, parse_recipe
+from clothflat.data.recipe import RecipeError, load_recipe, parse_recipe, recipes_dir
 
 from ..conftest import SMALL_RECIPE
 
@@ -116,3 +116,16 @@ def test_a_folder_named_like_a_shipped_recipe_does_not_shadow_it(tmp_path, monke
     (tmp_path / "binary.yaml").write_bytes(bytes(range(128, 256)))
     with pytest.raises(RecipeError, match="binary.yaml is not text"):
         load_recipe(tmp_path / "binary.yaml")
+
+
+def test_a_key_given_twice_is_refused_naming_it_and_its_line(tmp_path):
+    shipped = (recipes_dir() / "tiny.yaml").read_text()
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(shipped + "\nseed: 5\n")  # PyYAML alone would keep seed 5 silently
+    line = len((shipped + "\n").splitlines()) + 1
+    with pytest.raises(RecipeError, match=rf"(?s)twice.yaml is not valid YAML.*key 'seed' given twice.*line {line}"):
+        load_recipe(twice)
+    anchors = tmp_path / "anchors.yaml"  # a merge key `<<` is not a duplicate
+    anchors.write_text(shipped.replace("name: tiny", "name: tiny\nx-env: &e {a: 1}\ny-env:\n  <<: *e\n  b: 2", 1))
+    with pytest.raises(RecipeError, match="x-env"):  # parsed as YAML, then refused as an unknown field
+        load_recipe(anchors)

@@ -291,3 +291,9 @@ def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_w
     poisoned[[3, 7]] = np.nan
     with pytest.raises(ValueError, match="2 non-finite joint positions"):
         env.reset(options={"state": {"qpos": poisoned}})
+    far = qpos.copy()
+    far[5] = 1e9  # finite, but a vertex a million kilometres off the table
+    with pytest.raises(ValueError, match=r"1 joint positions beyond 5.0 m \(largest 1e\+09\)"):
+        env.reset(options={"state": {"qpos": far}})
+    env.reset(options={"state": {"qpos": qpos}})  # the env is still usable after a refusal
+    assert np.array_equal(env.sim.vertex_qpos(), qpos)

@@ -9,6 +9,7 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from clothflat.cli import main
 from clothflat.data.view import write_view
 from clothflat.eval.runner import StockActor, make_actor
 from clothflat.training.stock import LOG, selected_episodes, stock_type, train_stock
@@ -81,13 +82,20 @@ def test_stock_baseline_trains_and_acts(dataset, tmp_path, env, kind, policies):
             make_actor(str(out / "checkpoints" / "last"), seed=0, mask_pick=True)
 
 
-def test_bad_presets_are_refused_by_name(dataset, tmp_path):
+def test_bad_presets_are_refused_by_name(dataset, tmp_path, capsys):
     with pytest.raises(ValueError, match="'fold-everything'"):
         train_stock([f"--config_path={_preset(tmp_path, 'act', policies=['fold-everything'])}",
                      f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'x'}"])
     with pytest.raises(ValueError, match="'camera'"):
         train_stock([f"--config_path={_preset(tmp_path, 'tdmpc', camera='left')}", f"--dataset.root={dataset}",
                      f"--output_dir={tmp_path / 'y'}"])
+    taken = tmp_path / "taken"
+    taken.write_text("keep me")
+    views_before = sorted((dataset / ".cache").glob("view-*"))
+    for preset in ("policies/tdmpc-cpu.json", "policies/cpu-tiny.json"):  # stock lerobot-train, then clothflat's
+        assert main(["train", f"--config_path={preset}", f"--dataset.root={dataset}", f"--output_dir={taken}"]) == 2
+        assert f"--output_dir {taken}: a file is there; give a folder" in capsys.readouterr().err
+    assert taken.read_text() == "keep me" and sorted((dataset / ".cache").glob("view-*")) == views_before
 
 
 @pytest.mark.parametrize("preset", ["tdmpc-cpu", "tdmpc", "bc-act-cpu", "bc-act"])

@@ -147,7 +147,13 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
         self.check_fields(integers={"pick_edge": 0}, positive=seed_std,
                           fractions=("stop_nc", "large_move_cost", "large_move_nc"),
                           ranges={name: (0, math.inf) for name in ("ranking_scale", "pick_map_scale", "view_pessimism")})
-        input_keys, output_keys = expand_keys(self.inputs), expand_keys(self.outputs)
+        keys = {}
+        for name in ("inputs", "outputs"):
+            try:
+                keys[name] = expand_keys(getattr(self, name))
+            except ValueError as err:
+                raise ValueError(f"planet_clothpick {name}={getattr(self, name)!r}: {err}") from None
+        input_keys, output_keys = keys["inputs"], keys["outputs"]
         if not set(input_keys) <= {"rgb", "depth"}:
             raise ValueError(f"planet_clothpick inputs={self.inputs!r}: use rgb, depth or rgbd")
         if self.mask_source == "model" and "mask" not in output_keys:
