@@ -40,7 +40,7 @@ def test_categorical_kl_matches_torch_and_balances():
     expected = kl_divergence(Categorical(logits=post.mean), Categorical(logits=prior.mean)).sum(-1).mean()
     assert float(value) == pytest.approx(float(expected.detach()), rel=1e-5) and float(value) > 0
     same, _ = balanced_kl(post, post, alpha=0.8, free_nats=0.0)
-    assert float(same) == pytest.approx(0.0, abs=1e-6)
+    assert float(same.detach()) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_categorical_fast_scorer_matches_the_plain_rollout(env):
