@@ -200,7 +200,7 @@ def _diagnose(args: argparse.Namespace) -> None:
         raise ValueError(f"--episodes {args.episodes}: at least 1")
     if args.out:
         out_file(args.out, "--out")
-    actor = make_actor(args.checkpoint, seed=0, **({"belief": args.belief} if args.belief else {}))
+    actor = make_actor(args.checkpoint, 0, **({"belief": args.belief} if args.belief else {}))
     if getattr(getattr(actor, "policy", None), "name", None) != "planet_clothpick":
         raise ValueError(f"{args.checkpoint!r} is not a planet_clothpick checkpoint: diagnose reads its world model")
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
@@ -209,32 +209,55 @@ def _diagnose(args: argparse.Namespace) -> None:
         Path(args.out).write_text(json.dumps(result, indent=1))
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's help, with each option's default where it has one its help does not already name."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        unset = action.default is None or action.default is False or action.default == argparse.SUPPRESS
+        if action.option_strings and not unset and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose help (its subcommands' too) shows the defaults."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
-    parser = argparse.ArgumentParser(prog="clothflat", description=__doc__)
+    parser = _Parser(prog="clothflat", description="A MuJoCo cloth-flattening environment, LeRobot datasets of "
+                     "scripted policies, PlaNet-ClothPick world models and their evaluation (README.md).")
     parser.add_argument("--version", action="version", version=f"clothflat {clothflat.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     states = sub.add_parser("states", help="initial-state banks").add_subparsers(dest="action", required=True)
     build = states.add_parser("build", help="crumple a bank of initial states")
-    build.add_argument("--count", type=int, default=1000)
-    build.add_argument("--eval-count", type=int, default=100)
-    build.add_argument("--seed", type=int, default=0)
+    build.add_argument("--count", type=int, default=1000, help="states in the bank")
+    build.add_argument("--eval-count", type=int, default=100,
+                       help="of them, the states of its eval split (the rest: dev)")
+    build.add_argument("--seed", type=int, default=0, help="the crumpling seed (the shipped bank: 0)")
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
-    build.add_argument("--workers", type=int, default=1)
+    build.add_argument("--workers", type=int, default=1, help="processes crumpling in parallel")
     build.add_argument("--physics", choices=["safe", "fast"], default="safe",
                        help="crumple at the default (safe) physics or the fast preset")
     build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")
-    info.add_argument("name", nargs="?", default="eval")
+    info.add_argument("name", nargs="?", default="eval",
+                      help="eval, dev, all (the shipped bank), a bank .npz, or PATH:eval / PATH:dev")
     info.set_defaults(func=_states_info)
 
     gen = sub.add_parser("generate", help="generate a recipe's episodes as a LeRobot dataset")
     gen.add_argument("recipe", help="a recipe file, or the name of one in datasets/ (tiny, small, mix56k)")
     gen.add_argument("--out", required=True, help="output dataset folder")
-    gen.add_argument("--workers", type=int, default=1)
-    gen.add_argument("--backend", choices=["local", "ray"], default="local")
+    gen.add_argument("--workers", type=int, default=1, help="worker processes (or Ray tasks)")
+    gen.add_argument("--backend", choices=["local", "ray"], default="local",
+                     help="local processes, or Ray tasks on a cluster")
     gen.add_argument("--ray-address", help="address of a running Ray cluster (default: start Ray locally)")
     gen.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     gen.set_defaults(func=_generate)
@@ -242,26 +265,26 @@ def build_parser() -> argparse.ArgumentParser:
     dataset = sub.add_parser("dataset", help="publish, fetch, check and augment datasets")
     dsub = dataset.add_subparsers(dest="action", required=True)
     p = dsub.add_parser("push", help="publish a dataset version to the Hub or a mirror")
-    p.add_argument("dir")
-    p.add_argument("repo_id")
+    p.add_argument("dir", help="the dataset folder")
+    p.add_argument("repo_id", help="owner/name")
     p.add_argument("--version", required=True, help="semver vX.Y.Z (must match the dataset's recorded version)")
     p.add_argument("--remote", help="a mirror: a directory, file:// or s3://bucket/prefix (default: the Hub)")
     p.set_defaults(func=_dataset_push)
     p = dsub.add_parser("pull", help="fetch a dataset version, verifying checksums")
-    p.add_argument("repo_id")
-    p.add_argument("--version", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--remote")
+    p.add_argument("repo_id", help="owner/name")
+    p.add_argument("--version", required=True, help="semver vX.Y.Z of the published version")
+    p.add_argument("--out", required=True, help="the folder to pull into")
+    p.add_argument("--remote", help="the mirror it was pushed to (default: the Hub)")
     p.set_defaults(func=_dataset_pull)
     p = dsub.add_parser("check", help="counts, proportions, NaN scan and a stock LeRobot load")
-    p.add_argument("dir")
+    p.add_argument("dir", help="the dataset folder")
     p.set_defaults(func=_dataset_check)
     p = dsub.add_parser("augment", help="materialise rotated/flipped copies as a new dataset version")
-    p.add_argument("dir")
-    p.add_argument("--out", required=True)
-    p.add_argument("--copies", type=int, default=4)
-    p.add_argument("--version", required=True)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("dir", help="the source dataset folder")
+    p.add_argument("--out", required=True, help="the new dataset's folder")
+    p.add_argument("--copies", type=int, default=4, help="transformed copies of every episode")
+    p.add_argument("--version", required=True, help="the new version, after the source's")
+    p.add_argument("--seed", type=int, default=0, help="seeds the symmetries drawn for each copy")
     p.set_defaults(func=_dataset_augment)
 
     train = sub.add_parser("train", help="train any registered policy type (default planet_clothpick), "
@@ -271,53 +294,57 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_train, passthrough=True)
 
     ev = sub.add_parser("eval", help="evaluate a policy on the eval bank by tier")
-    ev.add_argument("--policy", required=True, help="scripted policy name, no-op, or a checkpoint folder")
-    ev.add_argument("--states", default="eval")
+    ev.add_argument("--policy", required=True,
+                    help="a scripted policy name, no-op, a checkpoint folder or pretrained:NAME")
+    ev.add_argument("--states", default="eval",
+                    help="the bank: eval, dev, all, a bank .npz, or PATH:eval / PATH:dev")
     ev.add_argument("--episodes", type=int, help="the first N bank states spread over the tiers (default all)")
-    ev.add_argument("--steps", type=int, default=20)
-    ev.add_argument("--seed", type=int, default=0)
-    ev.add_argument("--out", default="outputs/eval")
-    ev.add_argument("--workers", type=int, default=1)
-    ev.add_argument("--backend", choices=["local", "ray"], default="local")
-    ev.add_argument("--ray-address")
-    ev.add_argument("--device", default="cpu")
-    ev.add_argument("--label")
+    ev.add_argument("--steps", type=int, default=20, help="actions per episode")
+    ev.add_argument("--seed", type=int, default=0, help="seeds scripted policies and a checkpoint's planner")
+    ev.add_argument("--out", default="outputs/eval", help="folder for result.json, table.md and nc_ni.png")
+    ev.add_argument("--workers", type=int, default=1, help="processes (or Ray tasks), each a share of the states")
+    ev.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local processes, or Ray tasks on a cluster")
+    ev.add_argument("--ray-address", help="address of a running Ray cluster (default: start Ray locally)")
+    ev.add_argument("--device", default="cpu", help="torch device of a checkpoint: cpu, cuda")
+    ev.add_argument("--label", help="the row's name in tables (default: the policy's)")
     ev.add_argument("--physics", choices=["safe", "fast"], default="safe",
                     help="the env's physics: the default (safe) or the fast preset")
     ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
                     help="planner overrides for checkpoints, e.g. population=2000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)
     rep = sub.add_parser("report", help="lay several eval results side by side")
-    rep.add_argument("results", nargs="+")
+    rep.add_argument("results", nargs="+", help="result.json files of clothflat eval")
     rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
-    rep.add_argument("--out")
+    rep.add_argument("--out", help="also write report.md and report.png in this folder")
     rep.set_defaults(func=_report)
 
     view = sub.add_parser("view", help="rerun views: a dataset episode, an eval rollout, a model's predictions")
-    view.add_argument("kind", choices=["dataset", "rollout", "model"])
+    view.add_argument("kind", choices=["dataset", "rollout", "model"], help="what the source is")
     view.add_argument("source", help="dataset folder, eval result.json, or checkpoint folder")
-    view.add_argument("--episode", type=int, default=0)
+    view.add_argument("--episode", type=int, default=0,
+                      help="the episode: a dataset's episode index, or the position in a result's episodes")
     view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
     view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
     view.set_defaults(func=_view)
 
     diag = sub.add_parser("diagnose", help="held-out model diagnostics: reconstruction, ΔNC error, sign accuracy")
-    diag.add_argument("checkpoint")
-    diag.add_argument("--dataset", required=True)
-    diag.add_argument("--split", default="test")
-    diag.add_argument("--episodes", type=int, default=100)
+    diag.add_argument("checkpoint", help="a planet_clothpick checkpoint folder or pretrained:NAME")
+    diag.add_argument("--dataset", required=True, help="the dataset folder whose episodes it predicts")
+    diag.add_argument("--split", default="test", help="the episodes of this split: test or train")
+    diag.add_argument("--episodes", type=int, default=100, help="at most this many episodes")
     diag.add_argument("--belief", choices=("reset", "filter"), help="override the checkpoint's belief mode")
     diag.add_argument("--out", help="also write the figures as JSON")
     diag.set_defaults(func=_diagnose)
 
     demo = sub.add_parser("demo", help="tiny dataset -> cpu-tiny training -> evaluation table, plots, rerun file")
-    demo.add_argument("--out", default="outputs/demo")
-    demo.add_argument("--recipe", default="tiny")
+    demo.add_argument("--out", default="outputs/demo", help="folder of every stage's output (reused when run again)")
+    demo.add_argument("--recipe", default="tiny", help="the dataset recipe to generate and train on")
     demo.add_argument("--train-steps", type=int, help="default: the cpu-tiny preset's")
-    demo.add_argument("--workers", type=int, default=2)
-    demo.add_argument("--episodes-per-tier", type=int, default=1)
-    demo.add_argument("--steps", type=int, default=10)
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--workers", type=int, default=2, help="processes for generation and evaluation")
+    demo.add_argument("--episodes-per-tier", type=int, default=1, help="eval states of each tier")
+    demo.add_argument("--steps", type=int, default=10, help="actions per evaluation episode")
+    demo.add_argument("--seed", type=int, default=0, help="seeds training and evaluation")
     demo.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
                       help="acting settings for both world-model rows (e.g. views=1 population=100)")
     demo.set_defaults(func=_demo)

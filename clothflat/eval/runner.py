@@ -25,15 +25,18 @@ OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, 
 
 class CheckpointActor:
     """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac,
-    slac) acting through `select_action`, with planner (config field) overrides."""
+    slac) acting through `select_action`, with planner (config field) overrides. `seed` is the config's
+    `seed`, which seeds the planner's random stream where the policy has one."""
 
-    def __init__(self, path: str | Path, device: str = "cpu", **overrides):
+    def __init__(self, path: str | Path, device: str = "cpu", seed: int = 0, **overrides):
         try:
             self.policy = OWN_POLICIES[checkpoint_type(path)].from_pretrained(Path(path))
         except ValueError:
             raise
         except Exception as err:  # noqa: BLE001 - safetensors, draccus and torch each raise their own types
             raise ValueError(f"checkpoint {path} cannot be loaded ({type(err).__name__}: {err})") from None
+        if hasattr(self.policy.config, "seed"):
+            overrides = {**overrides, "seed": seed}
         for key, value in overrides.items():
             if not hasattr(self.policy.config, key):
                 raise ValueError(f"unknown planner option {key!r}")
@@ -144,9 +147,12 @@ def checkpoint_dir(spec: str) -> Path | None:
     return path / "pretrained_model" if (path / "pretrained_model").exists() else path
 
 
-def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
+def make_actor(spec: str, seed: int, device: str = "cpu", /, **overrides):
     """A scripted policy by name, `no-op`, a checkpoint folder (pretrained_model or its parent) or a
-    shipped model (`pretrained:NAME`). Planner overrides apply to checkpoints only."""
+    shipped model (`pretrained:NAME`), seeded by `seed` (a checkpoint's planner too). Planner overrides
+    apply to checkpoints only."""
+    if "seed" in overrides:
+        raise ValueError(f"planner option seed={overrides['seed']!r}: the seed is the evaluation's own (--seed)")
     model_dir = checkpoint_dir(spec)
     if model_dir is not None and checkpoint_type(model_dir) not in OWN_POLICIES:
         unknown = sorted(set(overrides) - set(StockActor.OPTIONS))
@@ -155,7 +161,7 @@ def make_actor(spec: str, seed: int, device: str = "cpu", **overrides):
                              f"(a stock checkpoint takes {', '.join(StockActor.OPTIONS)})")
         return StockActor(model_dir, device, seed, **overrides)
     if model_dir is not None:
-        return CheckpointActor(model_dir, device, **overrides)
+        return CheckpointActor(model_dir, device, seed, **overrides)
     if overrides:
         raise ValueError(f"planner options {sorted(overrides)} apply to checkpoints only, not to {spec!r}")
     if spec == NO_OP:

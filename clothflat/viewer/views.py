@@ -76,7 +76,7 @@ def view_rollout(result_path: str | Path, index: int, save: str | Path | None = 
 def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log a dataset episode with the model's posterior reconstructions and open-loop prior predictions of
     every decoded key, and the CEM candidates and elites of the planning step at the first frame."""
-    actor = make_actor(str(checkpoint), seed=0)
+    actor = make_actor(str(checkpoint), 0)
     policy = actor.policy
     model = policy.model
     episode, record = dataset_episode(root, index)

@@ -191,3 +191,20 @@ def test_a_damaged_checkpoint_is_named(tmp_path, capsys):
     (damaged / "config.json").write_text("{ not json")
     assert main(["eval", "--policy", str(damaged), "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
     assert f"{damaged / 'config.json'} is not valid JSON" in capsys.readouterr().err
+
+
+def test_the_eval_seed_seeds_a_checkpoints_planner(env):
+    from clothflat.eval.runner import make_actor
+
+    obs, info = env.reset(options={"state": load_states("eval")[40]})  # a crumpled state: the planner acts
+    small = {"views": 1, "population": 30, "iterations": 2, "stop_gain": None}
+
+    def first_action(eval_seed, **extra):
+        actor = make_actor("pretrained:cpu-small", eval_seed, **small, **extra)
+        actor.reset()
+        return actor(obs, info), actor.policy.config.seed
+
+    (a0, s0), (again, _), (a1, s1) = first_action(0), first_action(0), first_action(1)
+    assert (s0, s1) == (0, 1) and (again == a0).all() and not (a1 == a0).all()
+    with pytest.raises(ValueError, match=r"planner option seed=3: the seed is the evaluation's own \(--seed\)"):
+        first_action(0, seed=3)

@@ -63,7 +63,7 @@ def test_dreamer_trains_saves_and_acts_through_the_eval_runner(dataset, env, tmp
     obs, info = env.reset(seed=1)
     actions = []
     for controller in ("actor", "cem"):
-        actor = make_actor(str(folder), seed=0, controller=controller)
+        actor = make_actor(str(folder), 0, controller=controller)
         assert isinstance(actor.policy, DreamerPolicy)
         action = np.asarray(actor(obs, info))
         assert action.shape == (4,) and np.all(np.abs(action) <= 1)

@@ -72,7 +72,7 @@ def test_sac_trains_and_acts_identically_after_loading(dataset, env, tmp_path):
     assert log[-1]["critic"] < log[0]["critic"] and all(np.isfinite(r["loss"]) for r in log)
     folder = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     obs, info = env.reset(seed=4)
-    a = np.asarray(make_actor(str(folder), seed=0)(obs, info))
+    a = np.asarray(make_actor(str(folder), 0)(obs, info))
     loaded = PixelSACPolicy.from_pretrained(folder).eval()
     b = loaded.select_action(observation_to_lerobot(obs))[0].numpy()
     assert a.shape == (4,) and np.all(np.abs(a) <= 1) and np.array_equal(a, b)

@@ -65,7 +65,7 @@ def test_slac_trains_saves_and_acts_with_both_controllers(dataset, env, tmp_path
     folder = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     obs, info = env.reset(seed=2)
     for controller in ("actor", "cem"):
-        first = [np.asarray(make_actor(str(folder), seed=0, controller=controller)(obs, info)) for _ in range(2)]
+        first = [np.asarray(make_actor(str(folder), 0, controller=controller)(obs, info)) for _ in range(2)]
         assert first[0].shape == (4,) and np.all(np.abs(first[0]) <= 1) and np.array_equal(*first)
         if controller == "cem":
             assert on_mask(torch.from_numpy(first[0][None, :2]), torch.from_numpy(obs["mask"]))[0]

@@ -61,16 +61,16 @@ def test_stock_baseline_trains_and_acts(dataset, tmp_path, env, kind, policies):
     obs, info = env.reset(seed=2)
     actions = []
     for _ in range(2):  # two loads of the checkpoint, each reset to the same seed, act the same
-        actor = make_actor(str(out / "checkpoints" / "last"), seed=0)
+        actor = make_actor(str(out / "checkpoints" / "last"), 0)
         assert isinstance(actor, StockActor)
         actor.reset()
         actions.append([actor(obs, info) for _ in range(2)])
     assert np.array_equal(np.array(actions[0]), np.array(actions[1]))
     assert np.all(np.abs(actions[0]) <= 1) and np.isfinite(actions[0]).all()
     with pytest.raises(ValueError, match="planner options"):
-        make_actor(str(out / "checkpoints" / "last"), seed=0, population=10)
+        make_actor(str(out / "checkpoints" / "last"), 0, population=10)
     if kind == "tdmpc":  # ClothMaskPick inside TD-MPC's CEM: the pick lands on the cloth
-        masked = make_actor(str(out / "checkpoints" / "last"), seed=0, mask_pick=True)
+        masked = make_actor(str(out / "checkpoints" / "last"), 0, mask_pick=True)
         masked.reset()
         for step in range(3):
             action = masked(obs, info)
@@ -79,7 +79,7 @@ def test_stock_baseline_trains_and_acts(dataset, tmp_path, env, kind, policies):
             obs, _, _, _, info = env.step(action)
     else:
         with pytest.raises(ValueError, match="does not plan"):
-            make_actor(str(out / "checkpoints" / "last"), seed=0, mask_pick=True)
+            make_actor(str(out / "checkpoints" / "last"), 0, mask_pick=True)
 
 
 def test_bad_presets_are_refused_by_name(dataset, tmp_path, capsys):
