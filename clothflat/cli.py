@@ -181,6 +181,13 @@ def _report(args: argparse.Namespace) -> None:
 def _view(args: argparse.Namespace) -> None:
     from clothflat.viewer import views
 
+    if args.save:
+        out_file(args.save, "--save")
+        if Path(args.save).suffix != ".rrd":  # so that no dataset or result file is written over
+            raise ValueError(f"--save {args.save}: a rerun recording's name ends in .rrd")
+        Path(args.save).parent.mkdir(parents=True, exist_ok=True)
+    elif sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ValueError("no display to spawn the rerun viewer on: pass --save FILE.rrd and open it elsewhere")
     if args.kind == "dataset":
         views.view_dataset(args.source, args.episode, args.save)
     elif args.kind == "rollout":
@@ -193,16 +200,14 @@ def _view(args: argparse.Namespace) -> None:
 
 
 def _diagnose(args: argparse.Namespace) -> None:
-    from clothflat.eval.runner import make_actor
+    from clothflat.eval.runner import planet_actor
     from clothflat.policies.planet_clothpick.diagnostics import diagnose, format_diagnosis
 
     if args.episodes < 1:
         raise ValueError(f"--episodes {args.episodes}: at least 1")
     if args.out:
         out_file(args.out, "--out")
-    actor = make_actor(args.checkpoint, 0, **({"belief": args.belief} if args.belief else {}))
-    if getattr(getattr(actor, "policy", None), "name", None) != "planet_clothpick":
-        raise ValueError(f"{args.checkpoint!r} is not a planet_clothpick checkpoint: diagnose reads its world model")
+    actor = planet_actor(args.checkpoint, "diagnose", **({"belief": args.belief} if args.belief else {}))
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
     print(format_diagnosis(result))
     if args.out:

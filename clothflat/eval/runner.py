@@ -169,6 +169,15 @@ def make_actor(spec: str, seed: int, device: str = "cpu", /, **overrides):
     return make_policy(spec, seed=seed)
 
 
+def planet_actor(spec: str, purpose: str, **overrides) -> CheckpointActor:
+    """The actor of a planet_clothpick checkpoint (seed 0); anything else is refused, saying that `purpose`
+    reads its world model."""
+    actor = make_actor(spec, 0, **overrides)
+    if getattr(getattr(actor, "policy", None), "name", None) != "planet_clothpick":
+        raise ValueError(f"{spec!r} is not a planet_clothpick checkpoint: {purpose} reads its world model")
+    return actor
+
+
 def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
     """One episode: NC and NI per step (index 0 = start), successes, mis-picks, seconds per action, and
     `stop`: the step at which the policy stopped (None if it never did). A stop ends the episode: the

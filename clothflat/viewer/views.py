@@ -9,9 +9,9 @@ import torch
 
 from clothflat.data.cache import build_cache
 from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
-from clothflat.env import ClothFlattenEnv, load_states
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.coverage import normalised_improvement
-from clothflat.eval.runner import make_actor
+from clothflat.eval.runner import planet_actor
 from clothflat.jsonfiles import read_json
 from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
 from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
@@ -41,12 +41,19 @@ def view_dataset(root: str | Path, index: int, save: str | Path | None = None) -
 
 
 def replay_rollout(result: dict, index: int) -> dict:
-    """Re-simulate episode `index` of an eval result from its bank state and recorded actions."""
+    """Re-simulate episode `index` of an eval result from its bank state and recorded actions, at the
+    physics it was evaluated at; a bank that is no longer the one evaluated on is refused."""
     if not 0 <= index < len(result["episodes"]):
         raise ValueError(f"episode {index} is not in the result (it has {len(result['episodes'])})")
-    e = result["episodes"][index]
-    bank = load_states(result["config"]["states"])
-    env = ClothFlattenEnv()
+    e, config = result["episodes"][index], result["config"]
+    bank = load_states(config["states"])
+    if config.get("bank_hash") not in (None, bank.meta.get("hash")):
+        raise ValueError(f"the bank {config['states']!r} has hash {bank.meta.get('hash')}, the result was "
+                         f"evaluated on {config['bank_hash']}: its actions would replay on other states")
+    if not 0 <= e["bank_index"] < len(bank):
+        raise ValueError(f"episode {index}'s bank index {e['bank_index']} is not in {config['states']!r} "
+                         f"({len(bank)} states)")
+    env = ClothFlattenEnv(ClothConfig.for_physics(config.get("physics", "safe")))
     try:
         obs, info = env.reset(options={"state": bank[e["bank_index"]]})
         frames = {k: [obs[k]] for k in ("rgb", "depth", "mask")}
@@ -65,6 +72,8 @@ def replay_rollout(result: dict, index: int) -> dict:
 def view_rollout(result_path: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log an evaluation rollout (re-simulated, so every step's images are shown)."""
     result = read_json(result_path)
+    if not (isinstance(result, dict) and {"config", "episodes", "label"} <= set(result)):
+        raise ValueError(f"{result_path} is not a clothflat eval result (no config, episodes and label)")
     episode = replay_rollout(result, index)
     e = result["episodes"][index]
     rec = open_recording(f"rollout-{result['label']}-{index}", save)
@@ -76,8 +85,7 @@ def view_rollout(result_path: str | Path, index: int, save: str | Path | None = 
 def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log a dataset episode with the model's posterior reconstructions and open-loop prior predictions of
     every decoded key, and the CEM candidates and elites of the planning step at the first frame."""
-    actor = make_actor(str(checkpoint), 0)
-    policy = actor.policy
+    policy = planet_actor(str(checkpoint), "view model").policy
     model = policy.model
     episode, record = dataset_episode(root, index)
     images = {k: torch.from_numpy(_model_scale(k, episode[k]))[None] for k in model.inputs}

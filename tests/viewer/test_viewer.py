@@ -111,3 +111,41 @@ def test_depth_view_shows_the_cloth_height_and_the_mask_its_classes(dataset, tmp
     assert set(np.unique(mask)) == {recording.TABLE, recording.CLOTH}
     context = logged(out, "/", "AnnotationContext:context")[0][0][0]
     assert {(c["class_id"], c["class_description"]["info"]["label"]) for c in context} == {(0, "table"), (1, "cloth")}
+
+
+def test_a_fast_physics_rollout_replays_at_its_physics_and_a_changed_bank_is_refused(tmp_path):
+    from clothflat.viewer.views import replay_rollout
+
+    result = evaluate("corner-pull", episodes=2, steps=3, seed=0, physics="fast")
+    assert list(replay_rollout(result, 1)["nc"]) == result["episodes"][1]["nc"]  # at the fast preset, exactly
+    other = {**result, "config": {**result["config"], "bank_hash": "0" * 64}}
+    with pytest.raises(ValueError, match="the result was evaluated on 0000"):
+        replay_rollout(other, 1)
+    far = {**result, "episodes": [{**result["episodes"][1], "bank_index": 10**6}]}
+    with pytest.raises(ValueError, match="bank index 1000000 is not in 'eval'"):
+        replay_rollout(far, 0)
+
+
+def test_view_refuses_bad_sources_and_outputs_before_any_work(dataset, tmp_path, capsys):
+    info = dataset / "meta" / "info.json"
+    before = info.read_bytes()
+    assert main(["view", "dataset", str(dataset), "--save", str(info)]) == 2  # not over a dataset's file
+    assert "ends in .rrd" in capsys.readouterr().err and info.read_bytes() == before
+    assert main(["view", "dataset", str(dataset), "--save", str(tmp_path)]) == 2
+    assert "a folder is there" in capsys.readouterr().err
+    not_result = tmp_path / "not_result.json"
+    not_result.write_text('{"summary": {}}')
+    assert main(["view", "rollout", str(not_result), "--save", str(tmp_path / "r.rrd")]) == 2
+    assert "is not a clothflat eval result" in capsys.readouterr().err
+    assert main(["view", "model", "oracle", "--dataset", str(dataset), "--save", str(tmp_path / "m.rrd")]) == 2
+    assert "'oracle' is not a planet_clothpick checkpoint: view model reads its world model" in capsys.readouterr().err
+    nested = tmp_path / "new" / "folder" / "ep.rrd"  # a missing folder is made
+    assert main(["view", "dataset", str(dataset), "--save", str(nested)]) == 0 and nested.stat().st_size > 0
+
+
+def test_view_without_save_on_a_machine_without_a_display_says_so(dataset, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    assert main(["view", "dataset", str(dataset)]) == 2
+    assert "no display to spawn the rerun viewer on: pass --save FILE.rrd" in capsys.readouterr().err
