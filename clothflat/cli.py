@@ -57,6 +57,7 @@ def _demo(args: argparse.Namespace) -> None:
 
     from clothflat.data.recipe import load_recipe
 
+    out_folder(args.out, "--out")
     run_demo(out=Path(args.out), recipe=load_recipe(args.recipe), train_steps=args.train_steps,
              per_tier=args.episodes_per_tier, steps=args.steps, workers=args.workers, seed=args.seed,
              planner=key_values(args.planner))
@@ -136,7 +137,11 @@ def key_values(values: list[str] | None) -> dict:
     else kept as the string."""
     out = {}
     for item in values or []:
-        key, _, raw = item.partition("=")
+        key, sep, raw = item.partition("=")
+        if not key or not sep:
+            raise ValueError(f"{item!r}: expected KEY=VALUE")
+        if key in out:
+            raise ValueError(f"{key!r} given twice ({key}={out[key]!r} and {item})")
         try:
             out[key] = json.loads(raw)
         except ValueError:

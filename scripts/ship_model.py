@@ -14,29 +14,33 @@ another card's tables into this card's, marked as such.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import torch
-from lerobot.configs.policies import PreTrainedConfig
 from safetensors.torch import load_file, save_file
 
 import clothflat.policies  # noqa: F401  (registers clothflat's policy types)
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.cli import key_values
 from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
+from clothflat.eval.runner import planet_actor
+from clothflat.jsonfiles import read_json
 from clothflat.policies.pretrained import SHIPPED_DIR
 
 MAX_BYTES = 25 * 2**20
-HALF_NOTE = "float16 (cast to float32 on loading; the results below were measured on these weights)"
+HALF_NOTE = ("float16 (cast to float32 on loading; planning is chaotic, so only results measured on these "
+             "weights hold for them)")
+NAME = re.compile(r"[a-z0-9][a-z0-9-]*")
 
 
 def dataset_rows(folder: Path) -> str:
     """The card's rows for one training dataset: recipe, version, hashes."""
-    meta = json.loads((folder / CLOTHFLAT_META).read_text())
+    meta = read_json(folder / CLOTHFLAT_META)
     cloth = meta["cloth_config"]
     return "\n".join([
         f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
@@ -106,34 +110,40 @@ def main() -> None:
     parser.add_argument("--keep", nargs="*", default=[], metavar="LABEL",
                         help="label prefixes of the --earlier card's rows to carry over")
     args = parser.parse_args()
+    if not NAME.fullmatch(args.name):
+        raise SystemExit(f"NAME {args.name!r}: a shipped model's name is lower-case letters, digits and '-' "
+                         f"(it becomes clothflat/pretrained/NAME)")
     earlier = earlier_rows(args.earlier.read_text(), args.keep) if args.earlier else {}
-    banks = {bank: load_results(files.split(",")) for bank, _, files in (s.partition("=") for s in args.results)}
+    banks = {}
+    for item in args.results:
+        bank, sep, files = item.partition("=")
+        if not sep or not bank or not files:
+            raise SystemExit(f"--results {item!r}: expected BANK=A.json,B.json")
+        banks[bank] = load_results(files.split(","))
     refuse_unplaced(earlier, banks)
     source = Path(args.checkpoint)
     source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
-    config = json.loads((source / "config.json").read_text())
-    fields = {f.name for f in dataclasses.fields(PreTrainedConfig.get_choice_class(config["type"]))}
-    for item in args.planner:  # a field added since the checkpoint was trained (e.g. views) is fine
-        key, _, raw = item.partition("=")
-        if key not in fields:
-            raise SystemExit(f"--planner {item!r}: {key!r} is no field of {config['type']}'s config")
-        config[key] = json.loads(raw)
+    planner = key_values(args.planner)
+    planet_actor(str(source), "ship_model.py", **planner)  # loads it; checks the settings as eval --planner does
+    config = read_json(source / "config.json")
+    config.update(planner)
+    train_config = read_json(source / "train_config.json")
+    rows = [dataset_rows(Path(folder)) for folder in args.dataset]  # a bad --dataset fails before any write
     out = SHIPPED_DIR / args.name
-    if out.exists():
-        shutil.rmtree(out)
-    shutil.copytree(source, out, ignore=shutil.ignore_patterns("train_config.json"))
-    (out / "config.json").write_text(json.dumps(config, indent=4) + "\n")
+    staged = SHIPPED_DIR / f".{args.name}.staged"  # the card is written here first; the old model stays
+    shutil.rmtree(staged, ignore_errors=True)
+    shutil.copytree(source, staged, ignore=shutil.ignore_patterns("train_config.json"))
+    (staged / "config.json").write_text(json.dumps(config, indent=4) + "\n")
     if args.half:
-        half_precision(out / "model.safetensors")
-    train_config = json.loads((source / "train_config.json").read_text())
+        half_precision(staged / "model.safetensors")
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    step = json.loads((source.parent / "training_state" / "training_step.json").read_text())["step"] \
-        if (source.parent / "training_state" / "training_step.json").exists() else "?"
+    step_file = source.parent / "training_state" / "training_step.json"
+    step = read_json(step_file)["step"] if step_file.exists() else "?"
     lines = [
         f"# pretrained:{args.name}", "",
         "A PlaNet-ClothPick world model (clothflat's `planet_clothpick` policy) acting with ClothMaskPick-MPC.",
         "", "| | |", "|---|---|",
-        *(dataset_rows(Path(folder)) for folder in args.dataset),
+        *rows,
         f"| training command | `{args.command}` |",
         f"| seed | {train_config.get('seed')} |",
         f"| updates | {step} |",
@@ -148,12 +158,19 @@ def main() -> None:
         lines += [f"## Results: {bank}", ""]
         for group in results[0]["summary"]:
             lines += [f"### {group}", "", *with_kept_rows(markdown_table(results, group), earlier.get((bank, group), [])), ""]
-    (out / "README.md").write_text("\n".join(lines))
-    size = sum(p.stat().st_size for p in out.iterdir())
+    (staged / "README.md").write_text("\n".join(lines))
+    size = sum(p.stat().st_size for p in staged.iterdir())
     if size > MAX_BYTES:
-        raise SystemExit(f"{out} holds {size / 2**20:.1f} MiB, over the 25 MiB limit")
+        shutil.rmtree(staged)
+        raise SystemExit(f"{args.checkpoint} would ship {size / 2**20:.1f} MiB, over the 25 MiB limit "
+                         f"(--half halves it); {out} is as it was")
+    if out.exists():
+        shutil.rmtree(out)
+    staged.rename(out)
     print(f"shipped {source} as pretrained:{args.name} ({size / 2**20:.1f} MiB) in {out}")
 
-
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (OSError, ValueError) as err:  # a missing or bad checkpoint, dataset, result file or setting
+        raise SystemExit(f"ship_model.py: error: {err}") from None

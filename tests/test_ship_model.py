@@ -92,3 +92,44 @@ def test_half_precision_halves_the_weights_and_loads_back_rounded(tmp_path):
     model = torch.nn.Linear(64, 64, bias=False)
     model.load_state_dict({"weight": half["w"]})  # a float32 module takes the float16 tensor, cast
     assert model.weight.dtype == torch.float32 and torch.equal(model.weight, half["w"].float())
+
+
+def test_shipping_checks_everything_before_it_replaces_a_model(dataset, tmp_path, monkeypatch):
+    import json
+    import re
+    import shutil
+    import sys
+
+    from clothflat.policies.pretrained import resolve_pretrained
+
+    module = _ship_model()
+    shipped = tmp_path / "pretrained"
+    (shipped / "old").mkdir(parents=True)
+    (shipped / "old" / "README.md").write_text("the old card")
+    monkeypatch.setattr(module, "SHIPPED_DIR", shipped)
+    checkpoint = tmp_path / "checkpoint"
+    shutil.copytree(resolve_pretrained("pretrained:cpu-small"), checkpoint)
+    (checkpoint / "train_config.json").write_text('{"seed": 3}')
+
+    def ship(*args):
+        monkeypatch.setattr(sys, "argv", ["ship_model.py", *args])
+        module.main()
+
+    rest = ["--dataset", str(dataset), "--command", "clothflat train ..."]
+    for name in (".", "..", "Bad/Name"):  # "." once removed every shipped model
+        with pytest.raises(SystemExit, match=f"NAME {re.escape(repr(name))}"):
+            ship(str(checkpoint), name, *rest)
+    with pytest.raises(FileNotFoundError, match="clothflat.json is missing"):
+        ship(str(checkpoint), "old", "--dataset", str(tmp_path / "no-data"), *rest[2:])
+    for word, message in (("population=-5", "population=-5"), ("deter=8", "it shapes or trains the model")):
+        with pytest.raises(ValueError, match=message):
+            ship(str(checkpoint), "old", *rest, "--planner", word)
+    with pytest.raises(SystemExit, match="expected BANK=A.json"):
+        ship(str(checkpoint), "old", *rest, "--results", "a.json")
+    assert (shipped / "old" / "README.md").read_text() == "the old card"  # every refusal left it as it was
+    ship(str(checkpoint), "old", *rest, "--planner", "mask_source=none", "views=2")  # words as eval takes them
+    config = json.loads((shipped / "old" / "config.json").read_text())
+    assert (config["mask_source"], config["views"]) == ("none", 2)
+    card = (shipped / "old" / "README.md").read_text()
+    assert "| seed | 3 |" in card and "mask_source=none, views=2" in card
+    assert sorted(p.name for p in shipped.iterdir()) == ["old"]  # nothing staged is left beside it

@@ -23,6 +23,19 @@ NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
 OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, PixelSACPolicy, SLACPolicy)}
 
 
+def apply_acting(config, overrides: dict) -> None:
+    """Set acting settings (`--planner KEY=VALUE`) on a policy config and check it; a field that shapes or
+    trains the model, an unknown one or a bad value is refused by name."""
+    settings = config.acting_fields()
+    for key, value in overrides.items():
+        if key not in settings:
+            why = "no such field" if not hasattr(config, key) else "it shapes or trains the model, not how it acts"
+            raise ValueError(f"planner option {key}={value!r}: {why}; {config.type}'s acting settings: "
+                             f"{', '.join(settings) or 'none'}")
+        setattr(config, key, value)
+    config.check()
+
+
 class CheckpointActor:
     """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac,
     slac) acting through `select_action`, with planner (config field) overrides. `seed` is the config's
@@ -35,14 +48,11 @@ class CheckpointActor:
             raise
         except Exception as err:  # noqa: BLE001 - safetensors, draccus and torch each raise their own types
             raise ValueError(f"checkpoint {path} cannot be loaded ({type(err).__name__}: {err})") from None
-        if hasattr(self.policy.config, "seed"):
-            overrides = {**overrides, "seed": seed}
-        for key, value in overrides.items():
-            if not hasattr(self.policy.config, key):
-                raise ValueError(f"unknown planner option {key!r}")
-            setattr(self.policy.config, key, value)
-        self.policy.config.check()
-        self.policy.config.device = device
+        config = self.policy.config
+        apply_acting(config, overrides)
+        if hasattr(config, "seed"):
+            config.seed = seed
+        config.device = device
         self.policy = self.policy.to(device).eval()
         # an RSSM counts its dynamics (what planning runs), SLAC its latent model, a model-free policy itself
         model = getattr(self.policy, "model", self.policy)

@@ -46,6 +46,11 @@ class WindowPolicyConfig(PreTrainedConfig):
     def reward_delta_indices(self) -> list:
         return list(range(self.sequence_length))
 
+    def acting_fields(self) -> tuple[str, ...]:
+        """The fields that say how a trained model acts, not what it learned: those `clothflat eval --planner`
+        may change (none here)."""
+        return ()
+
     def check_fields(self, integers: dict[str, int] = (), fractions: tuple[str, ...] = (),
                      positive: tuple[str, ...] = (), ranges: dict[str, tuple[float, float]] = ()) -> None:
         """Refuse, by name and value: `integers` below their minimum, `fractions` outside [0, 1], `positive`

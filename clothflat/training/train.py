@@ -131,7 +131,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
         changed = resume_changes(read_json(last / "pretrained_model" / "train_config.json"), cfg.to_dict())
         if changed:
             raise ValueError(f"--resume: {', '.join(changed)} differ from the run in {out}; resume it as it "
-                             f"was started (only {', '.join(sorted(RESUMABLE))} and policy.device may change) "
+                             f"was started (only {', '.join(sorted(RESUMABLE))}, the collect_* fields and policy.device may change) "
                              f"or train into another --output_dir")
         policy = get_policy_class(cfg.policy.type).from_pretrained(last / "pretrained_model").to(device)
         start = read_json(last / "training_state" / "training_step.json")["step"]

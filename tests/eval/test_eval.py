@@ -116,6 +116,33 @@ def test_cli_refuses_planner_options_for_scripted_policies(capsys):
     assert main(["eval", "--policy", "no-op", "--planner", "stop_gain=0.01", "--out", "unused"]) == 2
 
 
+@pytest.mark.parametrize("words, message", [
+    (["deter=10"], "planner option deter=10: it shapes or trains the model, not how it acts"),
+    (["inputs=rgbd"], "planner option inputs='rgbd': it shapes or trains the model"),
+    (["type=foo"], "planner option type='foo': it shapes or trains the model"),
+    (["bogus=1"], "planner option bogus=1: no such field; planet_clothpick's acting settings: belief, population"),
+    (["population=-5"], "population=-5 must be an integer >= 2"),
+    (["population"], "'population': expected KEY=VALUE"),
+    (["views=2", "views=4"], "'views' given twice"),
+])
+def test_cli_refuses_planner_words_that_are_not_acting_settings(words, message, tmp_path, capsys):
+    assert main(["eval", "--policy", "pretrained:cpu-small", "--planner", *words, "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_acting_settings_per_policy_type():
+    from clothflat.policies.dreamer import DreamerConfig
+    from clothflat.policies.pixel_sac import PixelSACConfig
+    from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+    from clothflat.policies.slac import SLACConfig
+
+    planet = PlaNetClothPickConfig().acting_fields()
+    assert {"population", "views", "stop_nc", "mask_source"} <= set(planet) and not {"deter", "inputs", "head"} & set(planet)
+    assert DreamerConfig().acting_fields() == (*planet, "controller")
+    assert SLACConfig().acting_fields() == ("controller", "population", "iterations", "elite_fraction")
+    assert PixelSACConfig().acting_fields() == ()
+
+
 def test_cli_says_no_checkpoint_at_a_missing_path(tmp_path, capsys):
     missing = tmp_path / "nothing" / "here"
     assert main(["eval", "--policy", str(missing), "--out", str(tmp_path / "o")]) == 2

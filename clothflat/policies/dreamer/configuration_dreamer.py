@@ -35,6 +35,10 @@ class DreamerConfig(PlaNetClothPickConfig):
     value_lr: float = 8e-5
     controller: str = "actor"
 
+    def acting_fields(self) -> tuple[str, ...]:
+        """planet_clothpick's (for `controller` "cem") and the controller."""
+        return (*super().acting_fields(), "controller")
+
     def check(self) -> None:
         """planet_clothpick's checks, then Dreamer's fields, each refused by name and value."""
         super().check()

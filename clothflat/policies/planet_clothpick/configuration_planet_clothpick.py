@@ -133,6 +133,11 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
 
     def __post_init__(self):
         super().__post_init__()
+
+    def acting_fields(self) -> tuple[str, ...]:
+        """Those declared from `belief` to `view_pessimism`: how a trained model plans, not what it learned."""
+        names = [f.name for f in fields(self)]
+        return tuple(names[names.index("belief"):names.index("view_pessimism") + 1])
         self.check()
 
     def check(self) -> None:
@@ -215,7 +220,6 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
 
 
 def acting_settings(config: PlaNetClothPickConfig) -> dict:
-    """The acting fields of `config` (those declared from `belief` to `view_pessimism`: how a trained model
-    plans, not what it learned), for acting another checkpoint as this one does (`clothflat eval --planner`)."""
-    names = [f.name for f in fields(config)]
-    return {name: getattr(config, name) for name in names[names.index("belief"):names.index("view_pessimism") + 1]}
+    """The acting settings of `config`, for acting another checkpoint as this one does (`clothflat eval
+    --planner`)."""
+    return {name: getattr(config, name) for name in config.acting_fields()}

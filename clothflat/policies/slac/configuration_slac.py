@@ -49,6 +49,10 @@ class SLACConfig(WindowPolicyConfig):
         super().__post_init__()
         self.check()
 
+    def acting_fields(self) -> tuple[str, ...]:
+        """The controller and its CEM's size."""
+        return ("controller", "population", "iterations", "elite_fraction")
+
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value."""
         if self.controller not in ("actor", "cem"):
