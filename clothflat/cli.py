@@ -124,9 +124,11 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
         from clothflat.training.flags import parse_train_flags
         from clothflat.training.train import train
 
+        from clothflat.eval.runner import training_evaluator
+
         cfg = parse_train_flags(extra)
         out_folder(cfg.output_dir, "--output_dir")
-        out = train(cfg)
+        out = train(cfg, evaluate=training_evaluator(cfg.eval_episodes) if cfg.eval_freq else None)
     if os.environ.get("RANK", "0") != "0":
         return  # under torchrun, rank 0 reports
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")

@@ -36,10 +36,28 @@ def apply_acting(config, overrides: dict) -> None:
     config.check()
 
 
-class CheckpointActor:
-    """A trained checkpoint of one of clothflat's own policy types (planet_clothpick, dreamer, pixel_sac,
-    slac) acting through `select_action`, with planner (config field) overrides. `seed` is the config's
-    `seed`, which seeds the planner's random stream where the policy has one."""
+class PolicyActor:
+    """One of clothflat's own policies (planet_clothpick, dreamer, pixel_sac, slac), as it is in memory,
+    acting through `select_action`."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    @property
+    def stopped(self) -> bool:
+        """Whether the last action was the policy's stop (the cloth is left alone)."""
+        return getattr(self.policy, "stopped", False)
+
+    def __call__(self, obs: dict, info: dict) -> np.ndarray:
+        return self.policy.select_action(observation_to_lerobot(obs))[0].cpu().numpy()
+
+
+class CheckpointActor(PolicyActor):
+    """A trained checkpoint of one of clothflat's own policy types, with planner (config field) overrides.
+    `seed` is the config's `seed`, which seeds the planner's random stream where the policy has one."""
 
     def __init__(self, path: str | Path, device: str = "cpu", seed: int = 0, **overrides):
         try:
@@ -58,17 +76,6 @@ class CheckpointActor:
         model = getattr(self.policy, "model", self.policy)
         acting = getattr(model, "transition", model)
         self.parameters = sum(p.numel() for p in acting.parameters())
-
-    def reset(self) -> None:
-        self.policy.reset()
-
-    @property
-    def stopped(self) -> bool:
-        """Whether the last action was the policy's stop (the cloth is left alone)."""
-        return self.policy.stopped
-
-    def __call__(self, obs: dict, info: dict) -> np.ndarray:
-        return self.policy.select_action(observation_to_lerobot(obs))[0].cpu().numpy()
 
 
 class StockActor:
@@ -212,6 +219,26 @@ def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
         nc.append(nc[-1]), ni.append(ni[-1]), success.append(success[-1])  # nothing moves
     return {"nc": nc, "ni": ni, "success": success, "mispick": mispick, "seconds": seconds, "actions": actions,
             "stop": stop}
+
+
+def training_evaluator(episodes: int, steps: int = 20, states: str = "eval"):
+    """`train(evaluate=...)`'s callback for `--eval_freq`: the policy being trained acts on the first
+    `episodes` states of `states` (tiers in turn) for `steps` steps; it returns the mean NC at the start
+    and at the end, and the share of episodes the policy stopped."""
+    bank = load_states(states)
+    indices = select_states(bank, episodes)
+
+    def evaluate(policy, step: int) -> dict:
+        env = ClothFlattenEnv()
+        try:
+            runs = [rollout(env, PolicyActor(policy), bank[i], steps) for i in indices]
+        finally:
+            env.close()
+        return {"episodes": len(runs), "nc0": float(np.mean([r["nc"][0] for r in runs])),
+                f"nc@{steps}": float(np.mean([r["nc"][-1] for r in runs])),
+                "stopped": float(np.mean([r["stop"] is not None for r in runs]))}
+
+    return evaluate
 
 
 def select_states(bank, episodes: int | None) -> list[int]:

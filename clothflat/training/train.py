@@ -175,7 +175,8 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     amp = torch.autocast(torch.device(device).type, dtype=torch.bfloat16) if c.use_amp else contextlib.nullcontext()
     if c.use_amp and torch.device(device).type == "cpu" and native_bf16_cpu() is False and main:
         warnings.warn("use_amp=True on a CPU without native bf16 (no avx512_bf16 or amx_bf16 in /proc/cpuinfo): "
-                      "autocast emulates bf16 here, 3.3x slower per update than fp32 on one such machine; "
+                      "autocast emulates bf16 here, 3x (an AVX-512 machine) to 15x (an AVX2 one) slower per update than "
+                      "fp32; "
                       "--policy.use_amp=false trains in fp32 (other weights than a bf16 run of the same seed)",
                       RuntimeWarning, stacklevel=2)
     out.mkdir(parents=True, exist_ok=True)

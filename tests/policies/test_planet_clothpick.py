@@ -335,3 +335,17 @@ def test_amp_script_takes_an_override_and_refuses_a_bad_one():
     assert [amp(v).stdout.strip() for v in ("true", "false")] == ["amp=true", "amp=false"]
     bad = amp("maybe")
     assert bad.returncode == 2 and "AMP: 'maybe'" in bad.stderr and "amp=" not in bad.stdout
+
+
+def test_eval_freq_evaluates_the_policy_being_trained_into_the_log(dataset, tmp_path):
+    from clothflat.cli import main
+
+    sizes = {**TINY, "population": 20, "iterations": 2}
+    assert main(["train", f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=4", "--batch_size=2",
+                 "--eval_freq=2", "--eval_episodes=2", *(f"--policy.{k}={v}" for k, v in sizes.items())]) == 0
+    log = [json.loads(line) for line in (tmp_path / "run" / "train_log.jsonl").read_text().splitlines()]
+    evals = [r for r in log if "eval" in r]
+    assert [r["step"] for r in evals] == [2, 4]  # every eval_freq updates, on the first eval states
+    for r in evals:
+        assert r["eval"]["episodes"] == 2 and 0 < r["eval"]["nc0"] <= 1 and 0 <= r["eval"]["nc@20"] <= 1
+    assert evals[0]["eval"]["nc0"] == evals[1]["eval"]["nc0"]  # the same states each time
