@@ -175,6 +175,14 @@ def _report(args: argparse.Namespace) -> None:
         print(f"clothflat: note: the results cover different states (their episode counts: "
               f"{', '.join(str(len(s[1])) for s in states)}); the do-nothing rows are those of "
               f"{args.results[0]}", file=sys.stderr)
+    for key in ("steps", "physics", "states"):
+        values = [r["config"].get(key) for r in results]
+        if len(set(map(str, values))) > 1:
+            print(f"clothflat: note: the results differ in {key} ({', '.join(map(str, values))})", file=sys.stderr)
+    labels = [r["label"] for r in results]
+    if len(set(labels)) < len(labels):
+        print(f"clothflat: note: rows share a label ({', '.join(sorted({x for x in labels if labels.count(x) > 1}))});"
+              f" give each evaluation its own --label", file=sys.stderr)
     text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
     print(text)
     if args.out:

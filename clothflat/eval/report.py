@@ -22,7 +22,7 @@ PAPER_ROWS = {
 
 
 def summarise(episodes: list[dict]) -> dict:
-    """Per tier and for all: NC and NI mean/std at the report steps, success, mis-picks, stops, setbacks
+    """Per tier and for all: NC and NI mean/std at the report steps and the last step, success, mis-picks, stops, setbacks
     (the share of episodes with an action that lost more than SETBACK NC), timing."""
     groups = {f"tier {t}": [e for e in episodes if e["tier"] == t] for t in sorted({e["tier"] for e in episodes})}
     groups["all"] = episodes
@@ -32,7 +32,7 @@ def summarise(episodes: list[dict]) -> dict:
         ni = np.array([e["ni"] for e in eps])
         steps = nc.shape[1] - 1
         row = {"episodes": len(eps), "initial_nc": float(nc[:, 0].mean())}
-        for s in (s for s in REPORT_STEPS if s <= steps):
+        for s in sorted({s for s in REPORT_STEPS if s <= steps} | ({steps} if steps else set())):  # and the last
             row[f"nc@{s}"] = [float(nc[:, s].mean()), float(nc[:, s].std())]
             row[f"ni@{s}"] = [float(ni[:, s].mean()), float(ni[:, s].std())]
         row["success"] = float(np.mean([e["success"][-1] for e in eps]))
@@ -47,13 +47,18 @@ def summarise(episodes: list[dict]) -> dict:
     return out
 
 
+def reported_steps(row: dict) -> list[int]:
+    """The steps a summary row reports NC at (those of REPORT_STEPS an episode reached, and its last)."""
+    return sorted(int(key[3:]) for key in row if key.startswith("nc@"))
+
+
 DO_NOTHING_LABEL = "do nothing (initial NC)"  # the reference row every table ends with (before the paper's)
 
 
 def markdown_table(results: list[dict], group: str = "all", paper: bool = False) -> str:
     """One row per result for one group ('all' or 'tier N'), then the do-nothing reference row (the
     initial NC of the first result's episodes), then the paper's rows if asked."""
-    steps = [s for s in REPORT_STEPS if f"nc@{s}" in results[0]["summary"][group]]
+    steps = reported_steps(results[0]["summary"][group])
     cells = ["policy", "eps", "NC0", *(f"NC / NI @{s}" for s in steps), "success", "mis-pick", "stopped",
              "s/action (p95)", "params"]
     lines = ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
@@ -70,7 +75,8 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
     lines.append(f"| {DO_NOTHING_LABEL} | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
     if paper and group == "all":
         for name, reported in PAPER_ROWS.items():
-            vals = "".join(f"{nc:.2f} / {ni:.2f} | " for (nc, ni), s in zip(reported, REPORT_STEPS) if s in steps)
+            paper_at = dict(zip(REPORT_STEPS, reported))
+            vals = "".join(f"{paper_at[s][0]:.2f} / {paper_at[s][1]:.2f} | " if s in paper_at else "- | " for s in steps)
             lines.append(f"| {name} (reported) | 57 | - | {vals}- | - | - | - | - |")
     return "\n".join(lines)
 

@@ -83,6 +83,10 @@ def test_ni_summary_edge_cases():
     s = summarise([flat_start, {**worse, "nc": [0.6, 0.3, 0.7]}])
     assert s["all"]["setback_rate"] == 0.5 and s["tier 4"]["setback_rate"] == 1.0
     assert s["tier 0"]["initial_nc"] == 1.0 and "nc@5" not in s["all"]  # 2-step episodes report no step 5
+    assert s["all"]["nc@2"][0] == pytest.approx(0.85) and s["tier 0"]["nc@2"][0] == 1.0  # but their last step
+    table = markdown_table([{"label": "short", "summary": s, "episodes": [flat_start, worse]}], "all", paper=True)
+    assert "NC / NI @2" in table and all(line.count("|") == table.splitlines()[0].count("|")
+                                          for line in table.splitlines())  # paper rows fit the short columns
 
 
 def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path, capsys):
@@ -108,6 +112,16 @@ def test_report_of_results_on_different_states_says_so_and_keeps_the_shared_tier
     captured = capsys.readouterr()
     assert "different states (their episode counts: 5, 1)" in captured.err
     assert "### tier 0" in captured.out and "### tier 3" not in captured.out and "### all" in captured.out
+
+
+def test_report_notes_other_steps_or_physics_and_shared_labels(oracle_result, tmp_path, capsys):
+    a = write_result(oracle_result, tmp_path / "a")["json"]
+    fast = {**oracle_result, "config": {**oracle_result["config"], "physics": "fast", "steps": 7}}
+    b = write_result(fast, tmp_path / "b")["json"]
+    assert main(["report", str(a), str(b)]) == 0
+    err = capsys.readouterr().err
+    assert "differ in steps (5, 7)" in err and "differ in physics (safe, fast)" in err
+    assert "rows share a label (oracle); give each evaluation its own --label" in err
 
 
 def test_cli_refuses_planner_options_for_scripted_policies(capsys):
