@@ -115,8 +115,14 @@ def main() -> None:
     parser.add_argument("--planner", nargs="*", default=[], metavar="KEY=VALUE",
                         help="acting overrides for every checkpoint, e.g. views=4 population=500 iterations=10")
     args = parser.parse_args()
+    for name, value, least in (("--per-tier", args.per_tier, 1), ("--candidates", args.candidates, 2)):
+        if value < least:
+            parser.error(f"{name} {value}: at least {least}")
     overrides = key_values(args.planner)
     bank, env = load_states("eval"), ClothFlattenEnv()
+    unknown = sorted(set(args.tiers) - set(bank.tier.tolist()))
+    if unknown:
+        parser.error(f"--tiers {unknown}: the eval bank's tiers are {sorted(set(bank.tier.tolist()))}")
     states = [int(i) for t in args.tiers for i in np.flatnonzero(bank.tier == t)[: args.per_tier]]
     loaded = {path: make_actor(path, args.seed, **overrides) for spec in args.checkpoints for path in spec.split("+")}
     actors = [[loaded[path] for path in spec.split("+")] for spec in args.checkpoints]

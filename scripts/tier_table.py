@@ -20,7 +20,12 @@ def main() -> None:
     parser.add_argument("results", nargs="+")
     parser.add_argument("--first", type=int, help="only the first N episodes of each result")
     args = parser.parse_args()
+    if args.first is not None and args.first < 1:
+        parser.error(f"--first {args.first}: at least 1")
     results = load_results(args.results)
+    short = [r["label"] for r in results if len(r["episodes"][0]["nc"]) <= 20]
+    if short:
+        parser.error(f"{', '.join(short)}: the table reads NC at steps 10 and 20, these ran fewer steps")
     # summarised again from the episodes, so that results written before a column existed have it too
     results = [{**r, "summary": summarise(r["episodes"][: args.first])} for r in results]
     groups = [g for g in results[0]["summary"] if g != "all"] + ["all"]
