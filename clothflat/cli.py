@@ -30,6 +30,9 @@ def _states_build(args: argparse.Namespace) -> None:
             raise ValueError(f"--bins {args.bins!r}: expected finite lo:hi pairs separated by commas, lo <= hi")
     if args.workers < 1:
         raise ValueError(f"--workers {args.workers}: at least 1")
+    if not 1 <= args.count or not 0 <= args.eval_count <= args.count:
+        raise ValueError(f"--count {args.count} --eval-count {args.eval_count}: need --count >= 1 and "
+                         f"0 <= --eval-count <= --count (--eval-count defaults to 100)")
     out_file(args.out, "--out")
     cloth = ClothConfig.for_physics(args.physics)
     bank = build_bank(count=args.count, eval_count=args.eval_count, seed=args.seed, bins=bins, cloth=cloth,
@@ -48,7 +51,7 @@ def _states_info(args: argparse.Namespace) -> None:
     from clothflat.env.states import load_states
 
     bank = load_states(args.name)
-    print(f"{len(bank)} states, split {bank.meta.get('split', 'all')}, seed {bank.meta['seed']}, "
+    print(f"{len(bank)} states, split {bank.meta.get('split', 'all')}, seed {bank.meta.get('seed', '?')}, "
           f"hash {bank.meta['hash'][:12]}; per tier: {bank.tier_counts()}")
 
 

@@ -13,6 +13,11 @@ def write_json(path: Path, data) -> None:
     tmp.replace(path)
 
 
+def _not_a_file(path: Path) -> OSError:
+    """The error for a path that is no file: a folder, or nothing."""
+    return IsADirectoryError(f"{path} is a folder, not a file") if path.is_dir() else FileNotFoundError(f"{path} is missing")
+
+
 def _unique_keys(pairs: list) -> dict:
     """A JSON object's pairs as a dict, refusing a key given twice (json would keep the last silently)."""
     mapping = {}
@@ -28,7 +33,7 @@ def read_json(path: str | Path):
     raises an error naming it."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing" + (" (it is a folder)" if path.is_dir() else ""))
+        raise _not_a_file(path)
     try:
         return json.loads(path.read_text(), object_pairs_hook=_unique_keys)
     except (UnicodeDecodeError, ValueError) as err:  # JSONDecodeError is a ValueError
@@ -39,7 +44,7 @@ def read_jsonl(path: str | Path) -> list:
     """The JSON values of a JSON-lines file, one a non-empty line; a bad line is named by number."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing" + (" (it is a folder)" if path.is_dir() else ""))
+        raise _not_a_file(path)
     try:
         lines = path.read_text().splitlines()
     except UnicodeDecodeError as err:

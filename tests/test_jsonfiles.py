@@ -22,7 +22,7 @@ def test_round_trip_and_errors_name_the_file(tmp_path):
     assert read_json(path) == {"a": {"b": 1}, "c": {"b": 2}}
     with pytest.raises(FileNotFoundError, match=rf"{tmp_path / 'none.json'} is missing"):
         read_json(tmp_path / "none.json")
-    with pytest.raises(FileNotFoundError, match="it is a folder"):
+    with pytest.raises(IsADirectoryError, match="is a folder, not a file"):
         read_json(tmp_path)
 
 

@@ -184,7 +184,7 @@ def generate(recipe: Recipe, out: str | Path, workers: int = 1, backend: str = "
     if backend not in ("local", "ray"):
         raise ValueError(f"unknown backend {backend!r}; choose local or ray")
     if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+        raise ValueError(f"workers={workers}: at least 1")
     shards_dir = _prepare(recipe, out, resume)
     if (out / CLOTHFLAT_META).exists():
         return out

@@ -324,7 +324,9 @@ def load_recipe(path_or_name: str | Path) -> Recipe:
     except UnicodeDecodeError as err:
         raise RecipeError(f"recipe {path} is not text: {err}") from None
     except yaml.YAMLError as err:
-        raise RecipeError(f"recipe {path} is not valid YAML: {err}") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise RecipeError(f"recipe {path} is not valid YAML: {getattr(err, 'problem', None) or err}{where}") from None
     return parse_recipe(data)
 
 

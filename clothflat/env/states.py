@@ -103,6 +103,10 @@ class StateBank:
             raise ValueError(f"state bank {path} is damaged or not a bank: {err}") from err
         if bank.meta.get("hash") != bank.content_hash():
             raise ValueError(f"state bank {path} fails its hash check (stored {bank.meta.get('hash')})")
+        sizes = {name: len(getattr(bank, name)) for name in ("qpos", "initial_nc", "tier", "is_eval", "instance")}
+        if len(set(sizes.values())) > 1 or bank.qpos.ndim != 2 or not np.isfinite(bank.qpos).all():
+            raise ValueError(f"state bank {path} is inconsistent (lengths {sizes}, qpos {bank.qpos.shape}, "
+                             f"{int((~np.isfinite(bank.qpos)).sum())} non-finite positions)")
         return bank
 
 

@@ -15,6 +15,18 @@ from clothflat.eval.runner import make_actor, run_episodes, select_states
 from clothflat.threads import worker_pool
 
 
+def check_device(device: str) -> None:
+    """Refuse a torch device name torch does not know, or CUDA where torch finds none, by the name."""
+    import torch
+
+    try:
+        kind = torch.device(device).type
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device={device!r}: {err}") from None
+    if kind == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device={device!r}: torch finds no CUDA device on this machine")
+
+
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
              workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
              label: str | None = None, overrides: dict | None = None, physics: str = "safe") -> dict:
@@ -25,9 +37,12 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
         if value < least:
             raise ValueError(f"{name}={value}: at least {least}")
     ClothConfig.for_physics(physics)  # refuses an unknown name before any work
+    check_device(device)
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states)
     indices = select_states(bank, episodes)
+    if not indices:
+        raise ValueError(f"states {states!r}: the bank holds no states")
     chunks = [c.tolist() for c in np.array_split(np.array(indices), min(workers, len(indices))) if len(c)]
     args = [(policy, chunk, states, steps, seed, device, overrides, label, physics) for chunk in chunks]
     if backend == "ray":

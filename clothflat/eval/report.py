@@ -66,7 +66,8 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
         g = r["summary"][group]
         at = "".join(f"{g[f'nc@{s}'][0]:.2f}±{g[f'nc@{s}'][1]:.2f} / {g[f'ni@{s}'][0]:.2f}±{g[f'ni@{s}'][1]:.2f} | "
                      for s in steps)
-        lines.append(f"| {r['label']} | {g['episodes']} | {g['initial_nc']:.2f} | {at}{g['success']:.2f} | "
+        label = str(r["label"]).replace("|", "\\|")  # a bar in a label would split the row's cells
+        lines.append(f"| {label} | {g['episodes']} | {g['initial_nc']:.2f} | {at}{g['success']:.2f} | "
                      f"{g['mispick_rate']:.2f} | {g.get('stop_rate', 0.0):.2f} | "
                      f"{g['s_per_action_mean']:.3f} ({g['s_per_action_p95']:.3f}) | "
                      f"{r.get('transition_parameters') or '-'} |")
@@ -129,5 +130,8 @@ def load_results(paths: list[str | Path]) -> list[dict]:
         summary = result.get("summary") if isinstance(result, dict) else None
         if not (isinstance(summary, dict) and isinstance(summary.get("all"), dict) and "episodes" in summary["all"]):
             raise ValueError(f"{path} is not a result of `clothflat eval` (no summary of all episodes)")
+        missing = [key for key in ("label", "config", "episodes") if key not in result]
+        if missing or not isinstance(result["episodes"], list):
+            raise ValueError(f"{path} is not a whole result of `clothflat eval` (missing {', '.join(missing) or 'episodes'})")
         results.append(result)
     return results

@@ -150,8 +150,9 @@ def checkpoint_type(model_dir: Path) -> str:
 
 
 def checkpoint_dir(spec: str) -> Path | None:
-    """The model folder of a checkpoint spec (`pretrained:NAME`, a checkpoint folder or its
-    pretrained_model), or None for a scripted name or `no-op`; a path that does not exist is refused."""
+    """The model folder of a checkpoint spec (`pretrained:NAME`, a training run's folder (its last
+    checkpoint), a checkpoint folder or its pretrained_model), or None for a scripted name or `no-op`; a
+    path that does not exist or holds no checkpoint is refused."""
     if is_pretrained(spec):
         return resolve_pretrained(spec)
     if spec == NO_OP or spec in POLICIES:
@@ -161,7 +162,13 @@ def checkpoint_dir(spec: str) -> Path | None:
         raise ValueError(f"no checkpoint at {spec!r} (and it is no policy name: use a scripted policy "
                          f"({', '.join(sorted(POLICIES))}), {NO_OP!r}, or pretrained:NAME "
                          f"({', '.join(shipped_models()) or 'none shipped'}))")
-    return path / "pretrained_model" if (path / "pretrained_model").exists() else path
+    if (path / "checkpoints" / "last").exists():  # a training run's folder: its last checkpoint
+        path = path / "checkpoints" / "last"
+    path = path / "pretrained_model" if (path / "pretrained_model").exists() else path
+    if not (path / "config.json").is_file():
+        raise ValueError(f"{spec!r} is no checkpoint (no config.json in {path}): give a run's folder, its "
+                         f"checkpoints/<step> or pretrained_model, or pretrained:NAME")
+    return path
 
 
 def make_actor(spec: str, seed: int, device: str = "cpu", /, **overrides):

@@ -123,7 +123,7 @@ def test_a_key_given_twice_is_refused_naming_it_and_its_line(tmp_path):
     twice = tmp_path / "twice.yaml"
     twice.write_text(shipped + "\nseed: 5\n")  # PyYAML alone would keep seed 5 silently
     line = len((shipped + "\n").splitlines()) + 1
-    with pytest.raises(RecipeError, match=rf"(?s)twice.yaml is not valid YAML.*key 'seed' given twice.*line {line}"):
+    with pytest.raises(RecipeError, match=rf"twice.yaml is not valid YAML: key 'seed' given twice \(line {line}, col"):
         load_recipe(twice)
     anchors = tmp_path / "anchors.yaml"  # a merge key `<<` is not a duplicate
     anchors.write_text(shipped.replace("name: tiny", "name: tiny\nx-env: &e {a: 1}\ny-env:\n  <<: *e\n  b: 2", 1))

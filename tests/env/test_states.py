@@ -72,8 +72,19 @@ def test_states_build_command_prints_counts(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "saved 4 states" in text and "tier" in text
     assert len(StateBank.load(out)) == 4
-    assert main(["states", "build", "--count", "4", "--eval-count", "9", "--out", str(out)]) == 2
+    assert main(["states", "build", "--count", "4", "--out", str(out)]) == 2  # --eval-count's default, 100
+    assert "--count 4 --eval-count 100: need --count >= 1 and 0 <= --eval-count <= --count" in capsys.readouterr().err
     for flags, fragment in ((["--out", str(tmp_path)], "a folder is there"), (["--bins", "a:b"], "--bins 'a:b'"),
                             (["--bins", "0:2,nan:nan"], "finite"), (["--workers", "0"], "--workers 0")):
         assert main(["states", "build", "--count", "4", "--eval-count", "2", "--out", str(out), *flags]) == 2
         assert fragment in capsys.readouterr().err
+
+
+def test_a_bank_whose_arrays_disagree_is_refused_even_with_a_matching_hash(tmp_path, small_bank):
+    import dataclasses
+
+    short = dataclasses.replace(small_bank, tier=small_bank.tier[:-1], meta=dict(small_bank.meta))
+    short.meta["hash"] = short.content_hash()  # a hand-made file whose hash was recomputed
+    path = short.save(tmp_path / "short.npz")
+    with pytest.raises(ValueError, match=r"short.npz is inconsistent \(lengths .*'tier': 7"):
+        StateBank.load(path)

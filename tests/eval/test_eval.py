@@ -249,3 +249,27 @@ def test_the_eval_seed_seeds_a_checkpoints_planner(env):
     assert (s0, s1) == (0, 1) and (again == a0).all() and not (a1 == a0).all()
     with pytest.raises(ValueError, match=r"planner option seed=3: the seed is the evaluation's own \(--seed\)"):
         first_action(0, seed=3)
+
+
+def test_policy_paths_devices_and_banks_are_checked_before_any_episode(tmp_path, capsys):
+    import shutil
+
+    from clothflat.eval.runner import checkpoint_dir
+    from clothflat.policies.pretrained import resolve_pretrained
+
+    run = tmp_path / "run"  # a training run's folder stands for its last checkpoint
+    shutil.copytree(resolve_pretrained("pretrained:cpu-small"), run / "checkpoints" / "last" / "pretrained_model")
+    assert checkpoint_dir(str(run)) == run / "checkpoints" / "last" / "pretrained_model"
+    (tmp_path / "empty").mkdir()
+    for argv, message in (
+        (["--policy", str(tmp_path / "empty")], "is no checkpoint (no config.json in"),
+        (["--policy", "oracle", "--device", "bogus"], "device='bogus': Expected one of cpu"),
+        (["--policy", "oracle", "--states", str(tmp_path / "none.npz")], "no state bank at"),
+    ):
+        assert main(["eval", *argv, "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
+        assert message in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_a_label_with_a_bar_keeps_the_table_s_columns(oracle_result):
+    table = markdown_table([{**oracle_result, "label": "a|b"}], "all")
+    assert "a\\|b" in table and len({line.replace("\\|", "").count("|") for line in table.splitlines()}) == 1
