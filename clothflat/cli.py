@@ -305,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = dsub.add_parser("augment", help="materialise rotated/flipped copies as a new dataset version")
     p.add_argument("dir", help="the source dataset folder")
     p.add_argument("--out", required=True, help="the new dataset's folder")
-    p.add_argument("--copies", type=int, default=4, help="transformed copies of every episode")
+    p.add_argument("--copies", type=int, default=4, help="episodes per source episode: the original, then COPIES - 1 under distinct random symmetries")
     p.add_argument("--version", required=True, help="the new version, after the source's")
     p.add_argument("--seed", type=int, default=0, help="seeds the symmetries drawn for each copy")
     p.set_defaults(func=_dataset_augment)

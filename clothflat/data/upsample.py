@@ -15,7 +15,7 @@ from clothflat.data.augment import transform_action, transform_image
 from clothflat.data.cache import build_cache
 from clothflat.data.hub import normalise_version
 from clothflat.data.lerobot_io import CLOTHFLAT_META, EPISODES_META, FPS, VIDEO_BACKEND, dataset_features, episode_frames, \
-    read_episode_table
+    quiet_library_progress, read_episode_table
 from clothflat.jsonfiles import read_json, write_json
 
 SYMMETRIES = [(k, f) for f in (False, True) for k in range(4)]  # (0, False) is the identity
@@ -43,20 +43,22 @@ def augment_dataset(root: str | Path, out: str | Path, copies: int, version: str
     rng = np.random.default_rng(seed)
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    ds = LeRobotDataset.create(f"clothflat/{meta['name']}-aug", fps=FPS, root=tmp, use_videos=storage == "video",
-                               features=dataset_features(cache.image_keys, storage, size), video_backend=VIDEO_BACKEND)
-    new_records = []
-    for e in tqdm(range(cache.num_episodes), desc="augmenting", unit="ep"):
-        chosen = [0, *(1 + rng.permutation(len(SYMMETRIES) - 1)[: copies - 1])]
-        for s in chosen:
-            k, flip = SYMMETRIES[s]
-            episode = _transformed_episode(cache, e, k, flip)
-            for frame in episode_frames(episode, cache.image_keys):
-                ds.add_frame(frame)
-            ds.save_episode()
-            new_records.append({**records[e], "episode_index": len(new_records), "source_episode": e,
-                                "symmetry": {"rot90": k, "vflip": flip}})
-    ds.finalize()
+    with quiet_library_progress():  # the datasets library's per-episode "Map" bars
+        ds = LeRobotDataset.create(f"clothflat/{meta['name']}-aug", fps=FPS, root=tmp,
+                                   use_videos=storage == "video", video_backend=VIDEO_BACKEND,
+                                   features=dataset_features(cache.image_keys, storage, size))
+        new_records = []
+        for e in tqdm(range(cache.num_episodes), desc="augmenting", unit="ep"):
+            chosen = [0, *(1 + rng.permutation(len(SYMMETRIES) - 1)[: copies - 1])]
+            for s in chosen:
+                k, flip = SYMMETRIES[s]
+                episode = _transformed_episode(cache, e, k, flip)
+                for frame in episode_frames(episode, cache.image_keys):
+                    ds.add_frame(frame)
+                ds.save_episode()
+                new_records.append({**records[e], "episode_index": len(new_records), "source_episode": e,
+                                    "symmetry": {"rot90": k, "vflip": flip}})
+        ds.finalize()
     (tmp / EPISODES_META).write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in new_records))
     new_meta = {**meta, "version": version, "augmentation": {"copies": copies, "seed": seed,
                                                              "source_version": meta["version"]}}
