@@ -61,6 +61,13 @@ class ClothFlattenEnvConfig(EnvConfig):
     )
 
     def __post_init__(self):
+        task = PIXELS_ID.split("/", 1)[1]
+        if self.task != task:
+            raise ValueError(f"env.task={self.task!r}: the clothflat env's one task is {task!r}")
+        for name, least in (("fps", 1), ("episode_length", 1), ("image_size", 8)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ValueError(f"env.{name}={value!r}: an integer >= {least}")
         shape = (self.image_size, self.image_size, 3)
         self.features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
                          "rgb": PolicyFeature(type=FeatureType.VISUAL, shape=shape),

@@ -297,3 +297,15 @@ def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_w
         env.reset(options={"state": {"qpos": far}})
     env.reset(options={"state": {"qpos": qpos}})  # the env is still usable after a refusal
     assert np.array_equal(env.sim.vertex_qpos(), qpos)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("fps", 0, "env.fps=0: an integer >= 1"), ("episode_length", 0, "env.episode_length=0"),
+    ("image_size", -1, "env.image_size=-1: an integer >= 8"), ("task", "Other-v0", "one task is 'ClothFlattenPixels-v0'"),
+])
+def test_the_lerobot_env_config_refuses_bad_fields_by_name(field, value, message):
+    from clothflat.env.lerobot_env import ClothFlattenEnvConfig
+
+    assert ClothFlattenEnvConfig().gym_kwargs == {"max_steps": 20, "image_size": 64}
+    with pytest.raises(ValueError, match=message):
+        ClothFlattenEnvConfig(**{field: value})
