@@ -96,3 +96,15 @@ def test_a_resume_may_change_only_the_run_length_and_logging():
     assert resume_changes(saved, same_run) == []  # a dataset path spelled otherwise is the same folder
     other = parse_train_flags(["--dataset.root=data/y", "--steps=9", "--batch_size=8", "--policy.hidden=32"])
     assert resume_changes(saved, other.to_dict()) == ["dataset_root='data/x' -> 'data/y'", "batch_size=16 -> 8"]
+
+
+def test_a_resume_without_a_preset_starts_from_the_run_s_own_settings(tmp_path):
+    out = tmp_path / "run"
+    saved = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    saved.parent.mkdir(parents=True)
+    first = parse_train_flags(["--dataset.root=data/x", f"--output_dir={out}", "--steps=4", "--policy.hidden=24"])
+    saved.write_text(json.dumps(first.to_dict()))
+    resumed = parse_train_flags([f"--output_dir={out}", "--resume=true", "--steps=9"])  # no --dataset.root needed
+    assert (resumed.dataset_root, resumed.policy.hidden, resumed.steps, resumed.resume) == ("data/x", 24, 9, True)
+    with pytest.raises(ValueError, match="dataset.root"):  # without --resume nothing is read from the run
+        parse_train_flags([f"--output_dir={out}", "--steps=9"])

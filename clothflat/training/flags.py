@@ -8,6 +8,7 @@ import argparse
 import dataclasses
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import draccus
 import torch
@@ -143,9 +144,14 @@ def load_config_file(path: str):
 
 def parse_train_flags(argv: list[str]) -> TrainConfig:
     """Parse `--steps=100 --policy.type=planet_clothpick --policy.device=cpu --dataset.root=DIR ...`;
-    `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first.
+    `--config_path=FILE.json` loads defaults (a JSON of these fields and a `policy` mapping) first; with
+    `--resume=true` and no `--config_path`, the run's own `train_config.json` (under `--output_dir`) does.
     Any registered policy type trains; errors are ValueErrors that name the flag and its value."""
     flags = flag_map(argv)
+    saved = Path(flags.get("output_dir", "")) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    if flags.get("resume", "").lower() == "true" and "config_path" not in flags and saved.is_file():
+        argv = [f"--config_path={saved}", *argv]  # a resumed run's own settings are its defaults
+        flags = flag_map(argv)
     config_path = flags.get("config_path")
     file_policy: dict = {}
     if config_path:

@@ -133,12 +133,12 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        self.check()
 
     def acting_fields(self) -> tuple[str, ...]:
         """Those declared from `belief` to `view_pessimism`: how a trained model plans, not what it learned."""
         names = [f.name for f in fields(self)]
         return tuple(names[names.index("belief"):names.index("view_pessimism") + 1])
-        self.check()
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value (also after planner overrides)."""
