@@ -5,26 +5,32 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 from table import print_table  # scripts/table.py
 
+from clothflat.jsonfiles import read_json
+
 COLUMNS = ("rgb_prior_mse", "mask_prior_mse", "change_mse", "change_mse_no_change", "sign_accuracy", "correlation")
 
 
 def row(path: Path) -> tuple:
-    """run, updates and the diagnostic figures of one checkpoint's diagnosis.json."""
-    d = json.loads(path.read_text())
-    run, updates = path.parents[2].name, int(path.parent.name)
-    return (run, updates, *(f"{d[c]:.4f}" if c in d else "-" for c in COLUMNS), d["beats_no_change"])
+    """run, updates and the diagnostic figures of one diagnosis.json: a file at RUN/checkpoints/STEP/ names
+    its run and updates, any other its own path (updates "-")."""
+    d = read_json(path)
+    at_checkpoint = path.parent.name.isdigit() and len(path.parents) > 2 and path.parents[1].name == "checkpoints"
+    run, updates = (path.parents[2].name, int(path.parent.name)) if at_checkpoint else (str(path), "-")
+    return (run, updates, *(f"{d[c]:.4f}" if c in d else "-" for c in COLUMNS), d.get("beats_no_change", "-"))
 
 
 def main(paths: list[str]) -> None:
     if not paths:
         sys.exit("usage: diagnosis_table.py DIAGNOSIS.json [...]")
-    rows = sorted(row(Path(p)) for p in paths)
+    try:
+        rows = sorted((row(Path(p)) for p in paths), key=lambda r: (r[0], r[1] if isinstance(r[1], int) else -1))
+    except (OSError, ValueError) as err:
+        sys.exit(f"diagnosis_table.py: error: {err}")
     print_table(["run", "updates", *COLUMNS, "beats no-change"], rows)
 
 

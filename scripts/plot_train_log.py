@@ -55,7 +55,8 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", help="training output folders (or train_log.jsonl files)")
     parser.add_argument("--keys", nargs="+", default=["loss"], help="logged values to plot (default: loss)")
     parser.add_argument("--out", required=True,
-                        help="the .png plot's path (.png is added when missing; missing folders are made)")
+                        help="the .png plot's path (.png is added when missing; missing folders are made; an "
+                             "existing folder gets train_log.png)")
     parser.add_argument("--symlog", action="store_true", help="symmetric log y axes, for values that diverge")
     args = parser.parse_args()
     names = [Path(run).name if Path(run).is_dir() else Path(run).parent.name for run in args.runs]
@@ -84,7 +85,8 @@ def main() -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    png = Path(args.out if args.out.endswith(".png") else f"{args.out}.png")
+    png = Path(args.out) / "train_log.png" if Path(args.out).is_dir() else \
+        Path(args.out if args.out.endswith(".png") else f"{args.out}.png")  # a folder gets train_log.png in it
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
     print(f"wrote {png}")

@@ -39,6 +39,10 @@ def test_summary_rows_and_png(tmp_path):
     nested = tmp_path / "not" / "yet" / "there.png"  # a missing output folder is made
     assert plot(str(a), "--keys", "q", "--out", str(nested)).returncode == 0
     assert nested.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    folder = tmp_path / "plots"  # an existing folder gets train_log.png inside it, not a sibling plots.png
+    folder.mkdir()
+    assert plot(str(a), "--keys", "q", "--out", str(folder)).returncode == 0
+    assert (folder / "train_log.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (tmp_path / "plots.png").exists()
 
 
 def test_unknown_key_and_bad_line_are_named(tmp_path):
