@@ -28,6 +28,9 @@ def _states_build(args: argparse.Namespace) -> None:
             bins = ()
         if not bins or any(len(b) != 2 or not all(map(math.isfinite, b)) or b[0] > b[1] for b in bins):
             raise ValueError(f"--bins {args.bins!r}: expected finite lo:hi pairs separated by commas, lo <= hi")
+        ordered = sorted(bins)
+        if any(not 0 <= b[0] <= b[1] <= 1 for b in bins) or any(a[1] > b[0] for a, b in zip(ordered, ordered[1:])):
+            raise ValueError(f"--bins {args.bins!r}: NC bins lie in [0, 1] and do not overlap")
     if args.workers < 1:
         raise ValueError(f"--workers {args.workers}: at least 1")
     if not 1 <= args.count or not 0 <= args.eval_count <= args.count:

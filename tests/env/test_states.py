@@ -75,7 +75,8 @@ def test_states_build_command_prints_counts(tmp_path, capsys):
     assert main(["states", "build", "--count", "4", "--out", str(out)]) == 2  # --eval-count's default, 100
     assert "--count 4 --eval-count 100: need --count >= 1 and 0 <= --eval-count <= --count" in capsys.readouterr().err
     for flags, fragment in ((["--out", str(tmp_path)], "a folder is there"), (["--bins", "a:b"], "--bins 'a:b'"),
-                            (["--bins", "0:2,nan:nan"], "finite"), (["--workers", "0"], "--workers 0")):
+                            (["--bins", "0:2,nan:nan"], "finite"),
+                            (["--bins", "0.5:1,0:0.6"], "do not overlap"), (["--bins=-5:50"], "in [0, 1]"), (["--workers", "0"], "--workers 0")):
         assert main(["states", "build", "--count", "4", "--eval-count", "2", "--out", str(out), *flags]) == 2
         assert fragment in capsys.readouterr().err
 
