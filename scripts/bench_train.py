@@ -53,11 +53,18 @@ def time_updates(policy, batch, updates: int, amp: bool) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--dataset", required=True)
-    parser.add_argument("--updates", type=int, default=3)
+    parser.add_argument("--updates", type=int, default=3, help="timed updates per row (after one warm-up)")
+    parser.add_argument("--sizes", nargs="+", choices=list(PRESETS), default=list(PRESETS),
+                        help="model sizes to time (default: both)")
+    parser.add_argument("--precision", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"],
+                        help="default both; bf16 autocast is emulated, and slow, on a CPU without native bf16")
     args = parser.parse_args()
+    if args.updates < 1:
+        parser.error(f"--updates {args.updates}: at least 1")
     rows = []
-    for name, (fields, batch, length) in PRESETS.items():
-        for amp in (False, True):
+    for name in args.sizes:
+        fields, batch, length = PRESETS[name]
+        for amp in [precision == "bf16" for precision in args.precision]:
             policy = make_policy(PlaNetClothPickConfig(**{**fields, "use_amp": amp, "sequence_length": length}), "cpu")
             s = time_updates(policy, random_batch(batch, length), args.updates, amp)
             rows.append((name, "bf16" if amp else "fp32", f"{1 / s:.3f} updates/s ({s:.2f} s each)"))
@@ -80,10 +87,11 @@ def main() -> None:
     [ds[int(i)] for i in rng.integers(len(ds), size=batch)]
     naive = time.perf_counter() - t0
     policy = make_policy(PlaNetClothPickConfig(**{**fields, "sequence_length": length}), "cpu")
-    model = time_updates(policy, cache_batch(cache, batch, length, rng, keys), args.updates, True)
+    amp = "bf16" in args.precision
+    model = time_updates(policy, cache_batch(cache, batch, length, rng, keys), args.updates, amp)
     rows.append(("loader, cpu-small batch", "decoded cache", f"{ours * 1000:.1f} ms per batch"))
     rows.append(("loader, cpu-small batch", "stock LeRobotDataset per item", f"{naive * 1000:.0f} ms per batch"))
-    rows.append(("model, cpu-small batch", "bf16 update", f"{model * 1000:.0f} ms per update"))
+    rows.append(("model, cpu-small batch", f"{'bf16' if amp else 'fp32'} update", f"{model * 1000:.0f} ms per update"))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     print_table(["measure", "variant", "value"], rows)
 
