@@ -127,10 +127,9 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
     if stock_type(extra):  # TD-MPC, ACT, ...: stock lerobot-train on a one-camera view
         out = train_stock(extra)
     else:
+        from clothflat.eval.runner import training_evaluator
         from clothflat.training.flags import parse_train_flags
         from clothflat.training.train import train
-
-        from clothflat.eval.runner import training_evaluator
 
         cfg = parse_train_flags(extra)
         out_folder(cfg.output_dir, "--output_dir")
@@ -181,7 +180,7 @@ def _report(args: argparse.Namespace) -> None:
         print(f"clothflat: note: the results cover different states (their episode counts: "
               f"{', '.join(str(len(s[1])) for s in states)}); the do-nothing rows are those of "
               f"{args.results[0]}", file=sys.stderr)
-    for key in ("steps", "physics", "states"):
+    for key in ("steps", "physics"):  # other states: the note above
         values = [r["config"].get(key) for r in results]
         if len(set(map(str, values))) > 1:
             print(f"clothflat: note: the results differ in {key} ({', '.join(map(str, values))})", file=sys.stderr)

@@ -18,7 +18,7 @@ from clothflat.cli import key_values  # noqa: E402
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.env.config import PHYSICS  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
-from clothflat.eval.report import REPORT_STEPS  # noqa: E402
+from clothflat.eval.report import report_steps  # noqa: E402
 from table import print_table  # noqa: E402  (scripts/table.py)
 
 
@@ -56,7 +56,7 @@ def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed
 
 def rows(results: dict, steps: int) -> tuple[list[str], list[tuple]]:
     """Header and rows: one per policy and tier, plus tiers 2-4 and all tiers pooled."""
-    cols = sorted({s for s in REPORT_STEPS if s <= steps} | {steps})  # the report steps reached, and the last
+    cols = report_steps(steps)
     out = []
     for name, per_tier in results.items():
         groups = [(str(t), nc) for t, nc in per_tier.items()]

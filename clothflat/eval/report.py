@@ -21,6 +21,11 @@ PAPER_ROWS = {
 }
 
 
+def report_steps(steps: int) -> list[int]:
+    """The steps an episode of `steps` steps reports NC at: those of REPORT_STEPS it reaches, and its last."""
+    return sorted({s for s in REPORT_STEPS if s <= steps} | ({steps} if steps else set()))
+
+
 def summarise(episodes: list[dict]) -> dict:
     """Per tier and for all: NC and NI mean/std at the report steps and the last step, success, mis-picks, stops, setbacks
     (the share of episodes with an action that lost more than SETBACK NC), timing."""
@@ -32,7 +37,7 @@ def summarise(episodes: list[dict]) -> dict:
         ni = np.array([e["ni"] for e in eps])
         steps = nc.shape[1] - 1
         row = {"episodes": len(eps), "initial_nc": float(nc[:, 0].mean())}
-        for s in sorted({s for s in REPORT_STEPS if s <= steps} | ({steps} if steps else set())):  # and the last
+        for s in report_steps(steps):
             row[f"nc@{s}"] = [float(nc[:, s].mean()), float(nc[:, s].std())]
             row[f"ni@{s}"] = [float(ni[:, s].mean()), float(ni[:, s].std())]
         row["success"] = float(np.mean([e["success"][-1] for e in eps]))

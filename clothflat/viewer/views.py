@@ -11,8 +11,8 @@ from clothflat.data.cache import build_cache
 from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.coverage import normalised_improvement
+from clothflat.eval.report import load_results
 from clothflat.eval.runner import planet_actor
-from clothflat.jsonfiles import read_json
 from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
 from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
 
@@ -71,9 +71,7 @@ def replay_rollout(result: dict, index: int) -> dict:
 
 def view_rollout(result_path: str | Path, index: int, save: str | Path | None = None) -> None:
     """Log an evaluation rollout (re-simulated, so every step's images are shown)."""
-    result = read_json(result_path)
-    if not (isinstance(result, dict) and {"config", "episodes", "label"} <= set(result)):
-        raise ValueError(f"{result_path} is not a clothflat eval result (no config, episodes and label)")
+    result = load_results([result_path])[0]  # a file of another shape is named
     episode = replay_rollout(result, index)
     e = result["episodes"][index]
     rec = open_recording(f"rollout-{result['label']}-{index}", save)

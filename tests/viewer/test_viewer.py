@@ -136,7 +136,7 @@ def test_view_refuses_bad_sources_and_outputs_before_any_work(dataset, tmp_path,
     not_result = tmp_path / "not_result.json"
     not_result.write_text('{"summary": {}}')
     assert main(["view", "rollout", str(not_result), "--save", str(tmp_path / "r.rrd")]) == 2
-    assert "is not a clothflat eval result" in capsys.readouterr().err
+    assert "not_result.json is not a result of `clothflat eval`" in capsys.readouterr().err
     assert main(["view", "model", "oracle", "--dataset", str(dataset), "--save", str(tmp_path / "m.rrd")]) == 2
     assert "'oracle' is not a planet_clothpick checkpoint: view model reads its world model" in capsys.readouterr().err
     nested = tmp_path / "new" / "folder" / "ep.rrd"  # a missing folder is made
