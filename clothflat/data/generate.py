@@ -35,6 +35,7 @@ from clothflat.data.siblings import run_group, sibling_frames
 from clothflat.env import ClothFlattenEnv, load_states
 from clothflat.experts import POLICIES, make_policy
 from clothflat.jsonfiles import read_json, write_json
+from clothflat.paths import out_folder
 from clothflat.threads import share_cores, worker_pool
 
 PLAN_FILE = "plan.json"
@@ -154,8 +155,7 @@ def _prepare(recipe: Recipe, out: Path, resume: bool) -> Path:
     """Check the output folder against the recipe and return the shards folder."""
     shards_dir = out / SHARDS
     plan_file = shards_dir / PLAN_FILE
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"output folder {out} is a file")
+    out_folder(out, "output folder")
     if (out / CLOTHFLAT_META).exists():
         done = read_json(out / CLOTHFLAT_META)
         if done.get("recipe_hash") != recipe.content_hash():

@@ -21,6 +21,7 @@ from huggingface_hub import HfApi, hf_hub_download, snapshot_download
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import SEMVER
 from clothflat.jsonfiles import read_json
+from clothflat.paths import out_folder
 
 MANIFEST = "manifest.json"
 REPO_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*")
@@ -124,8 +125,7 @@ def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None)
     out = Path(out)
     check_repo_id(repo_id)
     version = normalise_version(version)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"output folder {out} is a file")
+    out_folder(out, "output folder")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"output folder {out} is not empty")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -71,7 +71,7 @@ def test_a_non_empty_output_needs_resume(dataset, recipe, tmp_path):
     with pytest.raises(ValueError, match="plan.json is damaged"):
         generate(recipe, plan.parent.parent, resume=True, progress=False)
     assert plan.read_text() == "{}"  # left as it was
-    with pytest.raises(ValueError, match="is a file"):
+    with pytest.raises(ValueError, match="output folder .*x: a file is there; give a folder"):
         generate(recipe, tmp_path / "x", resume=True, progress=False)
 
 
