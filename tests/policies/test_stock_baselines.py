@@ -117,11 +117,19 @@ def test_shipped_stock_presets_are_valid_configs(preset):
 
 
 def test_writers_racing_for_one_view_both_get_it(dataset, tmp_path):
+    import threading
     from concurrent.futures import ThreadPoolExecutor
 
     out = tmp_path / "raced"
+    start = threading.Barrier(2)  # both writers start together: a loaded machine once let one finish first,
+    # and a writer that starts after the view exists is refused by design (ensure_view takes the view then)
+
+    def racer(_):
+        start.wait()
+        return write_view(dataset, out)
+
     with ThreadPoolExecutor(2) as pool:
-        results = list(pool.map(lambda _: write_view(dataset, out), range(2)))
+        results = list(pool.map(racer, range(2)))
     assert results == [out, out] and not list(tmp_path.glob("raced.partial*"))
     single = write_view(dataset, tmp_path / "single")
     for file in sorted(p.relative_to(single) for p in single.rglob("*") if p.is_file()):
