@@ -2,7 +2,7 @@
 
 A spawned worker starts torch with one intra-op thread per core, so N workers on a machine run N times as
 many compute threads as it has cores (on 2 cores, 2 eval workers of ClothMaskPick-MPC took 20 s per episode
-with torch's default against 7 s with one thread each: scripts/bench_eval_threads.py). Worker processes call `share_cores` first: as a multiprocessing Pool's initializer
+with torch's default against 7 s with one thread each: benchmarks/bench_eval_threads.py). Worker processes call `share_cores` first: as a multiprocessing Pool's initializer
 (`initializer=share_cores, initargs=(workers,)`) or, in a Ray task, with no argument (the task's CPUs).
 """
 

@@ -76,8 +76,8 @@ echo "device $device, $cores cores"
 if [ "${BENCH:-1}" = 1 ]; then
   stage "measure: bf16 updates/s at ${BENCH_BATCH:-50} x ${BENCH_LEN:-50}, planner ms/action at ${BENCH_POP:-5000} x ${BENCH_ITERS:-100}"
   DEVICE="$device" BENCH_JSON="$out/bench.json" "$py" - <<'EOF'
-"""The same code paths as scripts/bench_train.py (policy.forward + backward + Adam; the default, paper-size
-model) and scripts/bench_planner.py ("ours, all iterations": select_action, stop rule off), on DEVICE."""
+"""The same code paths as benchmarks/bench_train.py (policy.forward + backward + Adam; the default, paper-size
+model) and benchmarks/bench_planner.py ("ours, all iterations": select_action, stop rule off), on DEVICE."""
 import json, os, time
 
 import torch

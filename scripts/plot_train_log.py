@@ -11,7 +11,7 @@ import json
 import math
 from pathlib import Path
 
-from table import print_table
+from clothflat.table import print_table
 
 
 def read_log(run: str) -> list[dict]:

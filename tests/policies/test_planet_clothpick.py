@@ -329,7 +329,7 @@ def test_native_bf16_reads_the_cpu_flags(tmp_path):
 
 def test_amp_script_takes_an_override_and_refuses_a_bad_one():
     def amp(value):
-        return subprocess.run(["bash", "-c", 'source scripts/amp.sh && echo "amp=$amp"'],
+        return subprocess.run(["bash", "-c", 'source experiments/amp.sh && echo "amp=$amp"'],
                               env={**os.environ, "AMP": value}, capture_output=True, text=True)
 
     assert [amp(v).stdout.strip() for v in ("true", "false")] == ["amp=true", "amp=false"]

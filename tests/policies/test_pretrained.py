@@ -71,7 +71,7 @@ def test_card_config_is_valid_json_with_the_acting_settings():
 
 def test_shipped_mask_scale_is_what_the_env_shows_near_flat(env):
     # the stop rule's mask NC (pixels / stop_mask_scale) must match this env's camera: re-measure the scale
-    # on 40 near-flat dev states (scripts/mask_nc_scale.py measures all 900)
+    # on 40 near-flat dev states (experiments/mask_nc_scale.py measures all 900)
     config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
     bank = load_states("dev")
     pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:40])

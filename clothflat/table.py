@@ -1,4 +1,4 @@
-"""Markdown tables for the benchmark scripts."""
+"""Markdown tables for the benchmark, experiment and user scripts (benchmarks/, experiments/, scripts/)."""
 
 
 def markdown_table(header: list[str], rows: list[tuple]) -> str:

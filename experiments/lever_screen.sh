@@ -5,7 +5,7 @@
 # deeper head too (`head_layers=5`), two trainings at a time, one core each, MINUTES of wall clock each;
 # then each acts with the shipped model's acting settings on the first EPISODES eval-bank states. Trained in fp32 on
 # a CPU without native bf16 (clothflat.training.train.native_bf16_cpu), else with the preset's bf16 autocast.
-#   scripts/lever_screen.sh [MINUTES=22] [DATA=datasets/generated/screen] [SIBLINGS=datasets/generated/screen-siblings]
+#   experiments/lever_screen.sh [MINUTES=22] [DATA=datasets/generated/screen] [SIBLINGS=datasets/generated/screen-siblings]
 #     [OUT=outputs/screen] [EPISODES=50]
 #   RUNS="mask-only-head5 head5" picks rows (default: the four above; head5 alone is the deeper head with RGB and
 #   the mask decoded), to give the full budget to the few that matter.
@@ -19,7 +19,7 @@ declare -A lever=([recipe]="" [pick-map]="--policy.pick_map_scale=1000" [mask-on
   [mask-only-head5]="--policy.outputs=mask --policy.head_layers=5" [head5]="--policy.head_layers=5")
 read -ra runs <<< "${RUNS:-recipe pick-map mask-only mask-only-head5}"
 for run in "${runs[@]}"; do [ -n "${lever[$run]+set}" ] || { echo "RUNS: unknown row '$run' (known: ${!lever[*]})" >&2; exit 2; }; done
-source "$(dirname "$0")/venv.sh"
+source "$(dirname "$0")/../scripts/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1 MUJOCO_GL="${MUJOCO_GL:-egl}"
 source "$(dirname "$0")/datasets.sh"
 ensure_datasets "$data" "$siblings"
@@ -44,4 +44,4 @@ for run in "${runs[@]}"; do  # two evaluations at a time
     > "$out/results/$run.log" 2>&1 &
 done
 wait
-python scripts/tier_table.py "$out"/results/*/result.json | tee "$out/results/table.md"
+python experiments/tier_table.py "$out"/results/*/result.json | tee "$out/results/table.md"

@@ -2,7 +2,7 @@
 cpu-small preset, fp32 and bf16 autocast, and the loader's time against the model's on a generated
 dataset (decoded cache with a background thread vs stock LeRobotDataset per item, same batches).
 
-    python scripts/bench_train.py --dataset DIR [--updates 3]
+    python benchmarks/bench_train.py --dataset DIR [--updates 3]
 """
 
 from __future__ import annotations
@@ -16,11 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from table import print_table
-
 from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+from clothflat.table import print_table
 from clothflat.training.train import make_policy
 
 PRESETS = {

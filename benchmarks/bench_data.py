@@ -2,7 +2,7 @@
 and image storage, and (batch x length) sequence loading from the decoded cache against a naive
 per-item loader (stock LeRobotDataset with delta_timestamps) in the same run.
 
-    python scripts/bench_data.py [--recipe tiny] [--episodes 12] [--batch 50] [--length 50]
+    python benchmarks/bench_data.py [--recipe tiny] [--episodes 12] [--batch 50] [--length 50]
 """
 
 from __future__ import annotations
@@ -15,12 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from table import print_table
-
 from clothflat.data.cache import build_cache
 from clothflat.data.generate import generate
 from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
 from clothflat.data.recipe import load_recipe
+from clothflat.table import print_table
 
 
 def shrink(recipe, episodes: int, storage: str):

@@ -4,7 +4,7 @@
 # configuration and [learning]'s best recipe: action-local, listwise ranking over SIBLINGS, only the cloth mask
 # decoded, a 5-layer head, acting with the shipped settings), the oracle, random, mask-random and doing
 # nothing, laid side by side by `clothflat report`. clothflat's own types train in fp32 on a CPU without native bf16.
-#   scripts/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]
+#   experiments/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]
 #     [EPISODES=100: eval states, spread over the tiers] [STOCK_STEPS="tdmpc=12000 bc-act=6600"]
 #     [SIBLINGS=datasets/generated/siblings]
 # clothflat's own policy types (Dreamer-N, Dreamer-cat, SLAC, DrQ-SAC, CURL-SAC, PlaNet-ClothPick's two recipes)
@@ -14,7 +14,7 @@
 # output exists, so a rerun (or a later session) continues where an earlier one stopped.
 # SYSTEMS="planet-best tdmpc" trains and evaluates only the systems named (the scripted rows and the shipped
 # model are always evaluated), so that the table can be made a few rows per session. AMP=false trains
-# clothflat's own types in fp32 where bf16 would be the default (scripts/amp.sh).
+# clothflat's own types in fp32 where bf16 would be the default (experiments/amp.sh).
 set -euo pipefail
 all_systems="planet-best paper-config dreamer-normal dreamer-categorical slac drq-sac curl-sac tdmpc bc-act"
 read -ra systems <<< "${SYSTEMS:-$all_systems}"
@@ -23,7 +23,7 @@ for name in "${systems[@]}"; do
 done
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/baselines}"; episodes="${4:-100}"
 stock_steps="${5:-tdmpc=12000 bc-act=6600}"; siblings="${6:-datasets/generated/siblings}"
-source "$(dirname "$0")/venv.sh"
+source "$(dirname "$0")/../scripts/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 source "$(dirname "$0")/datasets.sh"
 ensure_datasets "$data" "$siblings"

@@ -3,7 +3,7 @@
 second and render milliseconds, at several cloth resolutions: the fast physics preset against the default
 (safe) physics in the same run.
 
-    python scripts/bench_env.py [--actions 20] [--episodes 2] [--oracle-states 2] [--resolutions 16 25 32]
+    python benchmarks/bench_env.py [--actions 20] [--episodes 2] [--oracle-states 2] [--resolutions 16 25 32]
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ import time
 
 import numpy as np
 
-from table import print_table
-
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.camera import world_to_pixel
 from clothflat.experts import make_policy
+from clothflat.table import print_table
 
 
 def on_cloth_action(env: ClothFlattenEnv, rng: np.random.Generator) -> np.ndarray:

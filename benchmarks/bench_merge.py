@@ -3,7 +3,7 @@ in the same run, by shard count and frames. One real shard of the `tiny` mixture
 episodes, image storage) is generated once and copied to make 10, 100, ... shards (the merge does not care
 that their contents repeat); LeRobot's merge is timed up to --lerobot-max shards (it slows with the data).
 
-    python scripts/bench_merge.py [--shards 10 100 1000] [--episodes 5] [--steps 20] [--lerobot-max 100]
+    python benchmarks/bench_merge.py [--shards 10 100 1000] [--episodes 5] [--steps 20] [--lerobot-max 100]
 """
 
 from __future__ import annotations
@@ -15,12 +15,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from table import print_table
-
 from clothflat.data.concat import concat_shards
 from clothflat.data.generate import build_shard
 from clothflat.data.lerobot_io import quiet_library_progress
 from clothflat.data.recipe import load_recipe, parse_recipe
+from clothflat.table import print_table
 
 
 def one_shard(root: Path, episodes: int, steps: int) -> Path:

@@ -12,9 +12,9 @@ pick's NC change carry ± their standard error over states. Prints one row per c
 checkpoint spec `A+B` is an ensemble, scored by the mean (or, with `--ensemble min`, the minimum) of its
 members' scores and heads.
 
-    python scripts/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
-    python scripts/rank_check.py A B A+B --ensemble min
-    python scripts/rank_check.py pretrained:cpu-small --planner views=4   # the view ensemble's ranking
+    python experiments/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
+    python experiments/rank_check.py A B A+B --ensemble min
+    python experiments/rank_check.py pretrained:cpu-small --planner views=4   # the view ensemble's ranking
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from clothflat.eval.runner import make_actor  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
 from clothflat.cli import key_values  # noqa: E402
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import expected_gain  # noqa: E402
-from table import print_table  # noqa: E402  (scripts/table.py)
+from clothflat.table import print_table  # noqa: E402
 
 
 def ranks(x: np.ndarray) -> np.ndarray:

@@ -3,12 +3,12 @@
 # (in parallel, one core each, MINUTES of wall clock), diagnose every checkpoint, then evaluate per tier
 # on the eval bank (20 steps): ClothMaskPick-MPC for both heads and both belief modes, MPC-CEM, random,
 # mask-random, the oracle and doing nothing, and lay them side by side.
-#   scripts/cpu_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs]
+#   experiments/cpu_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
 # A missing dataset folder is generated from the recipe its name gives (datasets/<name>.yaml).
 set -euo pipefail
 minutes="${1:-60}"; data="${2:-datasets/generated/small}"; out="${3:-outputs}"
-source "$(dirname "$0")/venv.sh"
+source "$(dirname "$0")/../scripts/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
 source "$(dirname "$0")/datasets.sh"
 ensure_datasets "$data"
@@ -52,4 +52,4 @@ for spec in "${jobs_list[@]}"; do  # two evaluations at a time
 done
 wait
 clothflat report "$results"/*/result.json --paper --out "$results"
-python scripts/diagnosis_table.py "$out"/cpu-small-*/checkpoints/[0-9]*/diagnosis.json | tee "$results/diagnosis.md"
+python experiments/diagnosis_table.py "$out"/cpu-small-*/checkpoints/[0-9]*/diagnosis.json | tee "$results/diagnosis.md"

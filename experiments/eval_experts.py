@@ -1,7 +1,7 @@
 """Mean NC per tier at steps 5, 10 and 20 for scripted experts on the eval bank (a markdown table).
 
-    python scripts/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
-    python scripts/eval_experts.py --physics fast     # the same at the fast physics preset (fidelity check)
+    python experiments/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
+    python experiments/eval_experts.py --physics fast     # the same at the fast physics preset (fidelity check)
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E40
 from clothflat.env.config import PHYSICS  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
 from clothflat.eval.report import report_steps  # noqa: E402
-from table import print_table  # noqa: E402  (scripts/table.py)
+from clothflat.table import print_table  # noqa: E402
 
 
 def run_episode(env: ClothFlattenEnv, policy, state: dict, steps: int) -> np.ndarray:

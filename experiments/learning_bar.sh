@@ -7,14 +7,14 @@
 # two at a time, one core each, MINUTES of wall clock each; then evaluate
 # ClothMaskPick-MPC with and without the stop rule on the eval bank and on a held-out bank built from
 # another seed (never tuned on), the oracle and doing nothing on both, and the within-state ranking check.
-#   scripts/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
+#   experiments/learning_bar.sh [MINUTES=55] [DATA=datasets/generated/small] [OUT=outputs/levers]
 #     [SIBLINGS=datasets/generated/siblings]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
 # A missing dataset folder is generated from the recipe its name gives (datasets/<name>.yaml).
 set -euo pipefail
 minutes="${1:-55}"; data="${2:-datasets/generated/small}"; out="${3:-outputs/levers}"
 siblings="${4:-datasets/generated/siblings}"
-source "$(dirname "$0")/venv.sh"
+source "$(dirname "$0")/../scripts/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1  # two single-threaded jobs beat two contending 2-thread ones
 heldout="$out/heldout-s2026.npz"
 stop="stop_gain=0.005 stop_nc=0.9"
@@ -37,7 +37,7 @@ for run in cpu-small cpu-small-local paper-config local-rank local-collect; do
     ${lever[$run]} > "$out/$run.train.log" 2>&1 &
 done
 wait
-[ -f "$out/rank_check.md" ] || python scripts/rank_check.py "$out"/{cpu-small,cpu-small-local,paper-config,local-rank}/checkpoints/last > "$out/rank_check.md"
+[ -f "$out/rank_check.md" ] || python experiments/rank_check.py "$out"/{cpu-small,cpu-small-local,paper-config,local-rank}/checkpoints/last > "$out/rank_check.md"
 
 evaluate() {  # label policy states ["KEY=VALUE ..." planner overrides]
   local label="$1" policy="$2" states="$3" extra=()

@@ -3,14 +3,14 @@
 # first N episodes of `small` for the same number of updates as the shipped model (UPDATES, the compute of
 # its 50-minute budget on one core), two at a time, one core each; then ClothMaskPick-MPC with the shipped
 # acting settings on the first STATES eval-bank states, a table and a plot (learning_curve.{md,png}).
-#   scripts/learning_curve.sh [SIZES="500 1000"] [UPDATES=6335] [STATES=50] [DATA=datasets/generated/small]
+#   experiments/learning_curve.sh [SIZES="500 1000"] [UPDATES=6335] [STATES=50] [DATA=datasets/generated/small]
 #     [OUT=outputs/curve] [FULL=outputs/levers/cpu-small-local/checkpoints/last: the all-episodes point, or none]
 #     [RECIPE=small: what DATA is generated from when it is missing]
 # Each stage is skipped when its output exists, so a rerun continues where an earlier one stopped.
 set -euo pipefail
 sizes="${1:-500 1000}"; updates="${2:-6335}"; states="${3:-50}"; data="${4:-datasets/generated/small}"
 out="${5:-outputs/curve}"; full="${6:-outputs/levers/cpu-small-local/checkpoints/last}"; recipe="${7:-small}"
-source "$(dirname "$0")/venv.sh"
+source "$(dirname "$0")/../scripts/venv.sh"
 export OMP_NUM_THREADS=1 PYTHONUNBUFFERED=1
 acting="stop_gain=0.005 stop_nc=0.9"  # the shipped model's acting settings
 [ -f "$data/meta/clothflat.json" ] || clothflat generate "$recipe" --out "$data" --workers 2 --resume
@@ -38,4 +38,4 @@ for n in $points; do
     --out "$out/results/episodes-$n" --planner $acting > "$out/results/episodes-$n.log" 2>&1 &
 done
 wait
-python scripts/plot_learning_curve.py "${runs[@]}" --episodes $counts --out "$out/learning_curve"
+python experiments/plot_learning_curve.py "${runs[@]}" --episodes $counts --out "$out/learning_curve"

@@ -4,7 +4,7 @@ rolled through the full transition and reward head, off-mask samples then discar
 autocast, at the paper's model size and budget (5000 samples x 100 iterations), and ours with each
 conditioning lever (action-local features, Fourier features), the stop rule and the view ensemble.
 
-    python scripts/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
+    python benchmarks/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
 """
 
 from __future__ import annotations
@@ -15,12 +15,11 @@ import time
 
 import torch
 
-from table import print_table
-
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv
 from clothflat.planning import CEMConfig, on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.table import print_table
 
 
 # planner rows: the baseline, ours, and ours with each lever of the [learning] issue (config overrides)

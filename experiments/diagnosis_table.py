@@ -1,6 +1,6 @@
 """A Markdown table of `clothflat diagnose --out` files, one row per checkpoint (a learning curve).
 
-    python scripts/diagnosis_table.py outputs/cpu-small-*/checkpoints/[0-9]*/diagnosis.json
+    python experiments/diagnosis_table.py outputs/cpu-small-*/checkpoints/[0-9]*/diagnosis.json
 """
 
 from __future__ import annotations
@@ -8,9 +8,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from table import print_table  # scripts/table.py
-
 from clothflat.jsonfiles import read_json
+from clothflat.table import print_table
 
 COLUMNS = ("rgb_prior_mse", "mask_prior_mse", "change_mse", "change_mse_no_change", "sign_accuracy", "correlation")
 

@@ -1,8 +1,8 @@
 """Soak the environment at the fast physics preset: many random and oracle actions from many crumples,
 counting NaN states, safe-setting re-runs and unstable steps (a table; exit status 1 on any NaN).
 
-    python scripts/soak_env.py                       # 100 crumples x 100 actions = 10,000 actions
-    python scripts/soak_env.py --crumples 10 --actions 20
+    python benchmarks/soak_env.py                       # 100 crumples x 100 actions = 10,000 actions
+    python benchmarks/soak_env.py --crumples 10 --actions 20
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from bench_env import on_cloth_action  # noqa: E402  (scripts/bench_env.py)
+from bench_env import on_cloth_action  # noqa: E402  (benchmarks/bench_env.py)
 from clothflat.env import ClothConfig, ClothFlattenEnv  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
-from table import print_table  # noqa: E402  (scripts/table.py)
+from clothflat.table import print_table  # noqa: E402
 
 
 def finite(env: ClothFlattenEnv, obs: dict) -> bool:

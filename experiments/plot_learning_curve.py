@@ -1,7 +1,7 @@
 """The data-size learning curve: NC at steps 10 and 20 (all tiers, mean and standard error) against the
 number of training episodes, from one evaluation result per size; writes OUT.md (a table) and OUT.png.
 
-    python scripts/plot_learning_curve.py r500/result.json r1000/result.json --episodes 500 1000 --out curve
+    python experiments/plot_learning_curve.py r500/result.json r1000/result.json --episodes 500 1000 --out curve
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from clothflat.eval.report import load_results
-from table import markdown_table
+from clothflat.table import markdown_table
 
 
 def curve_rows(results: list[dict], episodes: list[int]) -> list[dict]:

@@ -5,8 +5,8 @@ counts the pixels of its 64 x 64 cloth mask and prints, per band of true NC, how
 NC is worth and how far the mask's NC estimate (pixels / scale) lands from the true NC. The scale is fitted
 on the states at NC >= --min-nc, where the stop rule reads it.
 
-    python scripts/mask_nc_scale.py                          # dev split of the packaged bank
-    python scripts/mask_nc_scale.py --states outputs/levers/heldout-s2026.npz:dev
+    python experiments/mask_nc_scale.py                          # dev split of the packaged bank
+    python experiments/mask_nc_scale.py --states outputs/levers/heldout-s2026.npz:dev
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
 from clothflat.env.coverage import mask_nc_scale  # noqa: E402
 from clothflat.env.states import mask_readings  # noqa: E402
-from table import print_table  # noqa: E402  (scripts/table.py)
+from clothflat.table import print_table  # noqa: E402
 
 BANDS = ((0.0, 0.5), (0.5, 0.8), (0.8, 0.9), (0.9, 0.95), (0.95, 1.01))
 

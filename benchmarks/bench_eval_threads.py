@@ -5,7 +5,7 @@ of a preset's size (policies/cpu-small.json: population 2000 x 30 iterations) sa
 temporary folder: the planner's cost does not depend on the weights. OMP_NUM_THREADS and MKL_NUM_THREADS are
 removed for the run, since they would fix both rows' thread counts.
 
-    python scripts/bench_eval_threads.py [--preset policies/cpu-small.json] [--workers 2] [--episodes 2] [--steps 3]
+    python benchmarks/bench_eval_threads.py [--preset policies/cpu-small.json] [--workers 2] [--episodes 2] [--steps 3]
 """
 
 from __future__ import annotations
@@ -21,11 +21,10 @@ from unittest import mock
 
 import torch
 
-from table import print_table
-
 import clothflat.eval.evaluate as evaluate_module
 from clothflat.eval.evaluate import evaluate
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.table import print_table
 from clothflat.threads import THREAD_VARIABLES, core_share
 
 

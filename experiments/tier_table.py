@@ -4,7 +4,7 @@ than 0.2 NC) and seconds per action, then the do-nothing row (the initial NC). `
 summarises only each result's first N episodes (the first N states of the bank, spread over the tiers),
 so that results of different sizes compare on the same states.
 
-    python scripts/tier_table.py outputs/levers/results/eval/*/result.json [--first 50]
+    python experiments/tier_table.py outputs/levers/results/eval/*/result.json [--first 50]
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 
 from clothflat.eval.report import load_results, summarise
-from table import print_table
+from clothflat.table import print_table
 
 
 def main() -> None:

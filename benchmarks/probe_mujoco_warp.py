@@ -12,7 +12,7 @@ mujoco-warp`), on an XML written by clothflat's environment:
 
     python -c "from clothflat.env.cloth import build_xml; from clothflat.env.config import ClothConfig; \\
         print(build_xml(ClothConfig()))" > cloth.xml
-    python scripts/probe_mujoco_warp.py cloth.xml grasp [--device cpu] [--solver newton]
+    python benchmarks/probe_mujoco_warp.py cloth.xml grasp [--device cpu] [--solver newton]
 """
 
 from __future__ import annotations
