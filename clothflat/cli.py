@@ -256,7 +256,9 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `clothflat` command."""
     parser = _Parser(prog="clothflat", description="A MuJoCo cloth-flattening environment, LeRobot datasets of "
-                     "scripted policies, PlaNet-ClothPick world models and their evaluation (README.md).")
+                     "scripted policies, PlaNet-ClothPick world models and their evaluation (README.md).",
+                     epilog="`clothflat COMMAND --help` gives a command's flags. Documentation: README.md and "
+                     "docs/README.md (one page per concern) in the clothflat repository.")
     parser.add_argument("--version", action="version", version=f"clothflat {clothflat.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
