@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The [baselines] table: every baseline trained on the same data at the same budget, two at a time, one core
+# The baselines table: every baseline trained on the same data at the same budget, two at a time, one core
 # each, then evaluated on the eval bank (20 steps) beside PlaNet-ClothPick (the shipped model, the paper's
-# configuration and [learning]'s best recipe: action-local, listwise ranking over SIBLINGS, only the cloth mask
+# configuration and the learning bar's best recipe: action-local, listwise ranking over SIBLINGS, only the cloth mask
 # decoded, a 5-layer head, acting with the shipped settings), the oracle, random, mask-random and doing
 # nothing, laid side by side by `clothflat report`. clothflat's own types train in fp32 on a CPU without native bf16.
 #   experiments/baselines_bar.sh [MINUTES=60] [DATA=datasets/generated/small] [OUT=outputs/baselines]

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The [learning] levers at one budget: train `cpu-small` (today's recipe), the paper's configuration (reward
+# The learning bar's levers at one budget: train `cpu-small` (today's recipe), the paper's configuration (reward
 # head, paper loss weights, reset belief), `cpu-small` with action-local conditioning, and action-local with
 # sibling groups and the ranking loss (on the first 1,000 episodes of `small` plus `siblings`: 60 minutes of
 # generation on 2 cores), and action-local with the planner in the loop (from update 3,000 on, 16 episodes of

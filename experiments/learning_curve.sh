@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The [learning] data-size curve: the shipped recipe (`cpu-small` with action-local conditioning) trained on the
+# The learning bar's data-size curve: the shipped recipe (`cpu-small` with action-local conditioning) trained on the
 # first N episodes of `small` for the same number of updates as the shipped model (UPDATES, the compute of
 # its 50-minute budget on one core), two at a time, one core each; then ClothMaskPick-MPC with the shipped
 # acting settings on the first STATES eval-bank states, a table and a plot (learning_curve.{md,png}).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# A cheap screen of [learning]'s levers 5 and 6 on top of the shipped recipe (action-local, listwise ranking
+# A cheap screen of the learning bar's levers 5 and 6 on top of the shipped recipe (action-local, listwise ranking
 # over sibling groups): the recipe itself, with the dense pick map seeding CEM (lever 6,
 # `pick_map_scale`), with only the cloth mask decoded (lever 5, `outputs=mask`, as LaGarNet) and with a
 # deeper head too (`head_layers=5`), two trainings at a time, one core each, MINUTES of wall clock each;
