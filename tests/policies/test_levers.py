@@ -248,11 +248,12 @@ def test_a_stop_ends_the_episode_and_is_no_mispick(tmp_path):
 
 
 class _NowAndNext(torch.nn.Module):
-    """An NC head that says 0.5 for the current belief (batch 1) and 0.7, with no mis-pick, after any action."""
+    """An NC head that says 0.5 for the current belief (features (1, F)) and 0.7, with no mis-pick, after any
+    action (the planner's candidates, features (views, N, F))."""
 
     def forward(self, features):
-        nc = 0.5 if len(features) == 1 else 0.7
-        return torch.tensor([nc, -30.0]).expand(len(features), 2)
+        nc = 0.5 if features.ndim == 2 else 0.7
+        return torch.tensor([nc, -30.0]).expand(*features.shape[:-1], 2)
 
 
 def test_gain_objective_scores_the_expected_nc_gain_less_only_the_large_move_cost_asked_for(env):

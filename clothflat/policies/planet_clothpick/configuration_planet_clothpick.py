@@ -47,7 +47,8 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     every iteration); `mask_source` "env" (ClothMaskPick-MPC with the observed mask), "model" (the
     decoded mask, "-fm"), or "none" (plain MPC-CEM); `pick_edge` k > 0 narrows the picks to the mask's
     pixels within k pixels of its outline (the cloth's edges and corners; the whole mask where that band
-    is empty; 0 is the paper's whole mask); `planner_dtype` fp32 or bf16 (autocast);
+    is empty; 0 is the paper's whole mask); `planner_dtype` fp32 or bf16 (at horizon 1 the candidates'
+    layers in bfloat16, the head's last layer and the scores in float32; longer horizons under autocast);
     `planner_objective` "paper" (the paper's reward of the predicted NC, penalties and bonus included) or,
     with head nc, "gain" (the expected NC gain (1 - P(mis-pick)) (NC' - NC), without the large-action
     penalty that forbids moves the oracle makes); `large_move_cost` (gain only; 0 is off) is a softer

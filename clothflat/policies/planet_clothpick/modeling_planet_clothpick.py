@@ -72,39 +72,78 @@ def expected_gain(nc_now: Tensor, out: Tensor) -> Tensor:
     return (1 - torch.sigmoid(out[..., 1].float())) * (out[..., 0].float().clamp(0, 1) - nc_now.float())
 
 
-class OneStepScorer:
-    """Scores first actions (N, 1, 4) from one belief: everything that does not depend on the action
-    (the state's share of the first layer, the GRU's hidden-state gates) is computed once; `head(actions)`
-    gives the head's raw outputs after each action."""
+def mlp_weights(head: torch.nn.Sequential, dtype: torch.dtype) -> list[tuple[Tensor, Tensor]]:
+    """The (weight, bias) of each linear layer of an `mlp_head` (linear layers with ReLU between them), cast
+    to `dtype` but for the last layer's, which stay float32."""
+    layers = [m for m in head if isinstance(m, torch.nn.Linear)]
+    if len(layers) != sum(1 for m in head if not isinstance(m, torch.nn.ReLU)):
+        raise ValueError("mlp_weights reads a head of linear layers and ReLUs only")
+    return [(m.weight.to(dtype), m.bias.to(dtype)) for m in layers[:-1]] + [(layers[-1].weight.float(),
+                                                                            layers[-1].bias.float())]
 
-    def __init__(self, model: WorldModel, state: RSSMState, encoded: Encoded, reward_of):
+
+class OneStepScorer:
+    """Scores first actions from a batch of V beliefs at once (the views: the batch rows of `state` and
+    `encoded`). Everything that does not depend on the action (each belief's share of the first layer, the
+    GRU's hidden-state gates) is computed once; `view_heads(actions (V, N, 4))` runs every belief's own
+    N actions through the action-dependent layers in one pass and gives the head's raw outputs (V, N, outputs).
+    With one belief, `head(actions (N, 1, 4))` gives (N, outputs) and calling it the rewards (N,).
+
+    `dtype` bfloat16 runs those layers' matrix products and activations in bfloat16, their weights cast
+    once here, and the head's last layer in float32 (so that the outputs, and the scores, keep float32's
+    resolution: a bfloat16 NC has about three digits and makes elites tie)."""
+
+    def __init__(self, model: WorldModel, state: RSSMState, encoded: Encoded, reward_of,
+                 dtype: torch.dtype = torch.float32):
         t = model.transition
         weight = t.embed_state_action.weight
-        self.model, self.t, self.encoded, self.reward_of = model, t, encoded, reward_of
-        self.h = state.h
-        self.state_part = F.linear(state.z, weight[:, :t.z_dim], t.embed_state_action.bias)
-        self.action_weight = weight[:, t.z_dim:]
-        self.hidden_gates = F.linear(state.h, t.rnn.weight_hh, t.rnn.bias_hh)
-        self.prior_mean_weight = t.prior_out.weight[:t.stoch]
-        self.prior_mean_bias = t.prior_out.bias[:t.stoch]
+        self.model, self.t, self.encoded, self.reward_of, self.dtype = model, t, encoded, reward_of, dtype
+        self.h = state.h[:, None].to(dtype)  # (V, 1, deter): broadcasts over each belief's candidates
+        self.state_part = F.linear(state.z, weight[:, :t.z_dim], t.embed_state_action.bias)[:, None].to(dtype)
+        self.hidden_gates = F.linear(state.h, t.rnn.weight_hh, t.rnn.bias_hh)[:, None].to(dtype)
+        cast = (lambda x: x) if dtype == torch.float32 else (lambda x: x.to(dtype))
+        self.action_weight = cast(weight[:, t.z_dim:])
+        self.input_gates = (cast(t.rnn.weight_ih), cast(t.rnn.bias_ih))
+        self.embed_prior = (cast(t.embed_prior.weight), cast(t.embed_prior.bias))
+        self.prior_mean = (cast(t.prior_out.weight[:t.stoch]), cast(t.prior_out.bias[:t.stoch]))
+        self.head_layers = None if dtype == torch.float32 else mlp_weights(model.head, dtype)
 
-    def head(self, actions: Tensor) -> Tensor:
+    def view_heads(self, actions: Tensor) -> Tensor:
+        """The head's raw outputs (V, N, outputs) after actions (V, N, 4), row v taken from belief v."""
         t = self.t
-        a = self.model.action_input(actions[:, 0], self.encoded)
+        a = self.model.action_input(actions, self.encoded).to(self.dtype)
         x = F.relu(self.state_part + F.linear(a, self.action_weight))
-        gi = F.linear(x, t.rnn.weight_ih, t.rnn.bias_ih)
+        gi = F.linear(x, *self.input_gates)
         i_r, i_z, i_n = gi.chunk(3, -1)
         h_r, h_z, h_n = self.hidden_gates.chunk(3, -1)
         r = torch.sigmoid(i_r + h_r)
         z = torch.sigmoid(i_z + h_z)
         h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h
         if t.latent == "categorical":  # the prior's mode
-            return self.model.head(t.prior(h, sample=False).features())
-        mean = F.linear(F.relu(t.embed_prior(h)), self.prior_mean_weight, self.prior_mean_bias)
-        return self.model.head(torch.cat([h, mean], -1))
+            return self._head(t.prior(h.float(), sample=False).features())
+        mean = F.linear(F.relu(F.linear(h, *self.embed_prior)), *self.prior_mean)
+        return self._head(torch.cat([h, mean], -1))
+
+    def _head(self, features: Tensor) -> Tensor:
+        """The model's head on features: as it is in float32, else on the weights cast to `dtype` with the
+        last layer in float32."""
+        if self.head_layers is None:
+            return self.model.head(features)
+        *hidden, last = self.head_layers
+        y = features.to(self.dtype)
+        for weight, bias in hidden:
+            y = F.relu(F.linear(y, weight, bias))
+        return F.linear(y.float(), *last)
+
+    def view_rewards(self, actions: Tensor) -> Tensor:
+        """`reward_of` the head's outputs after actions (V, N, 4) -> (V, N)."""
+        return self.reward_of(self.view_heads(actions), actions)
+
+    def head(self, actions: Tensor) -> Tensor:
+        return self.view_heads(actions[:, 0][None])[0]
 
     def __call__(self, actions: Tensor) -> Tensor:
-        return self.reward_of(self.head(actions), actions[:, 0])
+        return self.view_rewards(actions[:, 0][None])[0]
 
 
 class PlaNetClothPickPolicy(PreTrainedPolicy):
@@ -221,7 +260,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         mask = self._plan_mask(seen, state.row(0))
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, returns=c.planner_returns,
                         mask_pick=mask is not None, stop_std=c.planner_stop_std)
-        autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" \
+        # bf16 at horizon 1: OneStepScorer's own casts (view_scorer); at longer horizons autocast
+        autocast = torch.autocast(device.type, dtype=torch.bfloat16) if c.planner_dtype == "bf16" and c.horizon > 1 \
             else contextlib.nullcontext()
         self.last_plan_trace = []
         later = self._later_masks(state.row(0)) if c.horizon > 1 and "mask" in self.model.decoders and mask is not None \
@@ -295,18 +335,32 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
     def view_heads(self, state: RSSMState, encoded: Encoded, actions: Tensor) -> Tensor:
         """The head's raw outputs after each first action (N, 1, 4) carried into each view (the batch rows of
         `state` and `encoded`) -> (views, N, outputs)."""
-        return torch.stack([OneStepScorer(self.model, state.row(g), encoded.row(g), None).head(a).float()
-                            for g, a in enumerate(self.in_views(actions))])
+        return OneStepScorer(self.model, state, encoded, None).view_heads(self.in_views(actions[:, 0])).float()
 
     def view_scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> (N,): the mean over the views (batch rows of `state` and `encoded`)
-        of `scorer` with the actions carried into each view, less `view_pessimism` times their std."""
-        scorers = [self.scorer(state.row(g), encoded.row(g)) for g in range(self.config.views)]
-        if len(scorers) == 1:
-            return scorers[0]
+        of the predicted return with the actions carried into each view, less `view_pessimism` times their
+        std. At horizon 1 all views are scored in one pass (`OneStepScorer`, in `planner_dtype`), otherwise
+        one after another."""
+        views = self.config.views
+        if self.config.horizon == 1:
+            dtype = torch.bfloat16 if self.config.planner_dtype == "bf16" else torch.float32
+            one_pass = OneStepScorer(self.model, state, encoded, self._reward_function(state), dtype)
+            if views == 1:
+                return one_pass
+
+            def view_values(actions: Tensor) -> Tensor:
+                return one_pass.view_rewards(self.in_views(actions[:, 0]))
+        else:
+            scorers = [self.scorer(state.row(g), encoded.row(g)) for g in range(views)]
+            if views == 1:
+                return scorers[0]
+
+            def view_values(actions: Tensor) -> Tensor:
+                return torch.stack([f(a) for f, a in zip(scorers, self.in_views(actions))])
 
         def score(actions: Tensor) -> Tensor:
-            values = torch.stack([f(a) for f, a in zip(scorers, self.in_views(actions))])
+            values = view_values(actions)
             return values.mean(0) - self.config.view_pessimism * values.std(0, unbiased=False)
 
         return score
@@ -323,15 +377,16 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             inputs = self.model.action_input(actions)  # horizon > 1 has no action-local features (config)
             rolled = self.model.transition.imagine(state.h.expand(n, -1), state.z.expand(n, -1), inputs, sample=False)
             out = self.model.head(rolled.features())
-            return sum(reward_of(out[:, k], actions[:, k]) for k in range(actions.shape[1]))
+            return sum(reward_of(out[None, :, k], actions[None, :, k])[0] for k in range(actions.shape[1]))
 
         return score
 
     def _reward_function(self, state: RSSMState):
-        """head outputs (N, 1 or 2) and actions (N, 4) -> rewards (N,)."""
+        """head outputs (V, N, 1 or 2) and actions (V, N, 4) -> rewards (V, N), row v from belief v of `state`
+        (V rows; (N, ...) inputs give (1, N) with one belief)."""
         if self.config.head == "reward":
-            return lambda out, action: out[:, 0]
-        nc_now = self.model.head(state.features())[:, 0]
+            return lambda out, action: out[..., 0]
+        nc_now = self.model.head(state.features())[:, :1]  # (V, 1)
         if self.config.planner_objective == "gain":
             cost = self.config.large_move_cost * (nc_now.float() >= self.config.large_move_nc).float()
 
@@ -341,8 +396,8 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             return gain
 
         def reward(out: Tensor, action: Tensor) -> Tensor:
-            p_mispick = torch.sigmoid(out[:, 1].float())
-            moved = paper_reward(nc_now.float(), out[:, 0].float().clamp(0, 1), action.float())
+            p_mispick = torch.sigmoid(out[..., 1].float())
+            moved = paper_reward(nc_now.float(), out[..., 0].float().clamp(0, 1), action.float())
             return p_mispick * PENALTY + (1 - p_mispick) * moved
 
         return reward
