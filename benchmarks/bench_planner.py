@@ -5,13 +5,29 @@ autocast, at the paper's model size and budget (5000 samples x 100 iterations), 
 conditioning lever (action-local features, Fourier features), the stop rule and the view ensemble.
 
     python benchmarks/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
+
+With --shipped NAME, instead: seconds per action of a shipped model at its own acting settings, before
+(the code of git revision --before, checked out in a worktree under /tmp) and after (this tree) in one run,
+fp32 and bf16, on the observations of a few eval-bank episodes at the v1 physics (the shipped models' own),
+each variant in its own process and the variants taking turns, so that a shared machine slows them alike:
+
+    OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/bench_planner.py --shipped cpu-small --before 5439810~1
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import json
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
+
+import numpy as np
 
 import torch
 
@@ -57,13 +73,106 @@ def straightforward_plan(policy, batch, config: CEMConfig, generator):
     return mean
 
 
+# times select_action (with the eval's observation conversion) on pickled episodes; runs in its own process
+# against either tree, so it uses only what both have
+TIMER = r"""
+import json, pickle, sys, time, torch
+from clothflat.data.lerobot_io import observation_to_lerobot
+from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+torch.set_num_threads(int(sys.argv[4]))
+policy = PlaNetClothPickPolicy.from_pretrained(sys.argv[1])
+for key, value in json.loads(sys.argv[3]).items():
+    setattr(policy.config, key, value)
+policy = policy.to(sys.argv[5]).eval()
+seconds = []
+for observations in pickle.load(open(sys.argv[2], "rb")):
+    policy.reset()
+    for obs in observations:
+        t0 = time.perf_counter()
+        policy.select_action(observation_to_lerobot(obs))[0].cpu()
+        seconds.append(time.perf_counter() - t0)
+print(json.dumps(seconds))
+"""
+
+
+def record_episodes(model: Path, states: int, steps: int) -> list[list[dict]]:
+    """The observations of the first `states` eval-bank states (spread over the tiers) at the v1 physics,
+    the model acting for up to `steps` steps (to its stop)."""
+    from clothflat.env import ClothConfig, load_states
+    from clothflat.eval.runner import CheckpointActor, select_states
+
+    bank = load_states("eval", physics="v1")
+    env = ClothFlattenEnv(ClothConfig.for_physics("v1"))
+    actor = CheckpointActor(model)
+    episodes = []
+    for index in select_states(bank, states):
+        obs, info = env.reset(options={"state": bank[index]})
+        actor.reset()
+        episodes.append([])
+        for _ in range(steps):
+            episodes[-1].append(obs)
+            action = actor(obs, info)
+            if actor.stopped:
+                break
+            obs, _, _, _, info = env.step(np.asarray(action, dtype=np.float64))
+    env.close()
+    return episodes
+
+
+def worktree(revision: str) -> Path:
+    """A checkout of `revision` under /tmp (made once, kept for later runs)."""
+    root = Path(__file__).resolve().parents[1]
+    sha = subprocess.run(["git", "rev-parse", revision], cwd=root, check=True, capture_output=True,
+                         text=True).stdout.strip()
+    path = Path(tempfile.gettempdir()) / f"clothflat-{sha[:12]}"
+    if not path.exists():
+        subprocess.run(["git", "worktree", "add", "--detach", str(path), sha], cwd=root, check=True,
+                       capture_output=True)
+    return path
+
+
+def shipped(args) -> None:
+    """Before and after on one shipped model: median and p95 seconds per action per variant."""
+    from clothflat.policies.pretrained import resolve_pretrained
+
+    model = resolve_pretrained(f"pretrained:{args.shipped}")
+    episodes = record_episodes(model, args.states, args.steps)
+    trees = {f"before ({args.before})": worktree(args.before), "after (this tree)": Path(__file__).resolve().parents[1]}
+    variants = [(tree, dtype) for tree in trees for dtype in ("fp32", "bf16")]
+    seconds = {v: [] for v in variants}
+    threads = os.environ.get("OMP_NUM_THREADS", "1")
+    with tempfile.NamedTemporaryFile(suffix=".pkl") as file:
+        pickle.dump(episodes, file)
+        file.flush()
+        for _ in range(args.repeats):
+            for tree, dtype in variants:
+                env = {**os.environ, "PYTHONPATH": str(trees[tree])}
+                out = subprocess.run([sys.executable, "-c", TIMER, str(model), file.name,
+                                      json.dumps({"planner_dtype": dtype}), threads, args.device],
+                                     cwd=trees[tree], env=env, check=True, capture_output=True, text=True).stdout
+                seconds[tree, dtype] += json.loads(out.strip().splitlines()[-1])
+    before = float(np.median(seconds[next(iter(trees)), "fp32"]))
+    print(f"pretrained:{args.shipped} at its acting settings, {sum(map(len, episodes))} observations of "
+          f"{len(episodes)} eval episodes (v1 physics) x {args.repeats} turns, device {args.device}, "
+          f"{threads} thread(s)")
+    print_table(["code", "planner_dtype", "median s / action", "p95", "speed-up (median) vs before fp32"],
+                [(tree, dtype, f"{np.median(t):.3f}", f"{np.percentile(t, 95):.3f}", f"{before / np.median(t):.1f}x")
+                 for (tree, dtype), t in seconds.items()])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--population", type=int, default=5000)
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--shipped", help="a shipped model's name: time it before and after instead")
+    parser.add_argument("--before", default="5439810~1", help="the git revision timed as before (--shipped)")
+    parser.add_argument("--states", type=int, default=6, help="eval-bank episodes recorded (--shipped)")
+    parser.add_argument("--steps", type=int, default=4, help="steps per episode at most (--shipped)")
     args = parser.parse_args()
+    if args.shipped:
+        return shipped(args)
     env = ClothFlattenEnv()
     obs, _ = env.reset(seed=3)
     env.close()

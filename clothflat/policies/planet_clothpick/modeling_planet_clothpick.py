@@ -20,6 +20,8 @@ from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights
 
 MM_PER_M = 1000.0
 SIBLINGS = "siblings."  # the prefix of a training batch's sibling-group keys
+CHUNK_ROWS = 1024  # candidates per pass through OneStepScorer's layers: (V N, 600) at once falls out of a
+# core's cache (one pass over all 8 views of 500 was slower than a view at a time on one core)
 
 
 def batch_images(batch: dict[str, Tensor], keys: tuple[str, ...]) -> dict[str, Tensor]:
@@ -109,16 +111,23 @@ class OneStepScorer:
         self.head_layers = None if dtype == torch.float32 else mlp_weights(model.head, dtype)
 
     def view_heads(self, actions: Tensor) -> Tensor:
-        """The head's raw outputs (V, N, outputs) after actions (V, N, 4), row v taken from belief v."""
+        """The head's raw outputs (V, N, outputs) after actions (V, N, 4), row v taken from belief v: whole
+        views at a time, about CHUNK_ROWS candidates in each pass."""
+        per = max(1, CHUNK_ROWS // max(actions.shape[1], 1))
+        return torch.cat([self._heads(actions[v:v + per], slice(v, v + per)) for v in range(0, len(actions), per)])
+
+    def _heads(self, actions: Tensor, views: slice) -> Tensor:
+        """`view_heads` of the beliefs `views` and their actions."""
         t = self.t
-        a = self.model.action_input(actions, self.encoded).to(self.dtype)
-        x = F.relu(self.state_part + F.linear(a, self.action_weight))
+        encoded = Encoded(self.encoded.embed[views], [m[views] for m in self.encoded.maps])
+        a = self.model.action_input(actions, encoded).to(self.dtype)
+        x = F.relu(self.state_part[views] + F.linear(a, self.action_weight))
         gi = F.linear(x, *self.input_gates)
         i_r, i_z, i_n = gi.chunk(3, -1)
-        h_r, h_z, h_n = self.hidden_gates.chunk(3, -1)
+        h_r, h_z, h_n = self.hidden_gates[views].chunk(3, -1)
         r = torch.sigmoid(i_r + h_r)
         z = torch.sigmoid(i_z + h_z)
-        h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h
+        h = (1 - z) * torch.tanh(i_n + r * h_n) + z * self.h[views]
         if t.latent == "categorical":  # the prior's mode
             return self._head(t.prior(h.float(), sample=False).features())
         mean = F.linear(F.relu(F.linear(h, *self.embed_prior)), *self.prior_mean)
