@@ -1,9 +1,10 @@
 """Benchmark the environment on one core: seconds per pick-and-place of the oracle's grasping actions
 (from eval states of every tier) and of random on-cloth drags, per 20-step episode, physics steps per
-second and render milliseconds, at several cloth resolutions: the fast physics preset against the default
-(safe) physics in the same run.
+second and render milliseconds, at several cloth resolutions: each physics preset (default: all four) in
+the same run. benchmarks/bench_fidelity.py measures what the presets simulate.
 
     python benchmarks/bench_env.py [--actions 20] [--episodes 2] [--oracle-states 2] [--resolutions 16 25 32]
+                                   [--physics v2 v2-fast v1 v1-fast]
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import time
 import numpy as np
 
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
+from clothflat.env.config import PHYSICS
 from clothflat.env.camera import world_to_pixel
 from clothflat.experts import make_policy
 from clothflat.table import print_table
@@ -30,7 +32,7 @@ def on_cloth_action(env: ClothFlattenEnv, rng: np.random.Generator) -> np.ndarra
 def oracle_seconds_per_pick_place(env: ClothFlattenEnv, per_tier: int) -> float:
     """Mean seconds of the oracle's real pick-and-places (mis-picks and stops excluded), 20-step episodes
     from the first `per_tier` eval states of each tier."""
-    bank = load_states("eval")
+    bank = load_states("eval", env.config.physics)
     total, count = 0.0, 0
     for tier in np.unique(bank.tier):
         for i in np.flatnonzero(bank.tier == tier)[:per_tier]:
@@ -89,26 +91,22 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--oracle-states", type=int, default=2, help="eval states per tier (16x16 only)")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[16, 25, 32])
-    parser.add_argument("--no-self-collision-row", action="store_true")
+    parser.add_argument("--physics", nargs="+", choices=PHYSICS, default=list(PHYSICS))
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     rows = []
     for res in args.resolutions:
-        for label, cfg in (("ours (fast preset)", ClothConfig.fast(resolution=res)),
-                           ("baseline (default, safe physics)", ClothConfig(resolution=res))):
-            rows.append((res, label, measure(cfg, args.actions, args.episodes, args.oracle_states)))
-    if not args.no_self_collision_row:
-        cfg = ClothConfig(self_collision=True, solver_iterations=150, safe_solver_iterations=150)
-        rows.append((16, "self-collision, 150 solver iterations",
-                     measure(cfg, args.actions, args.episodes, args.oracle_states)))
+        for physics in args.physics:
+            rows.append((res, physics, measure(ClothConfig.for_physics(physics, resolution=res), args.actions,
+                                               args.episodes, args.oracle_states)))
     keys = ["s/oracle pick-place", "s/random drag", "s/episode", "steps/s", "render ms", "steps/action",
             "safe re-runs", "unstable"]
     table = []
     for res, label, r in rows:
         cells = [f"{r[k]:.3f}" if isinstance(r[k], float) else r[k] for k in keys]
         table.append((f"{res}x{res}", label, *cells))
-    print_table(["grid", "variant", *keys], table)
+    print_table(["grid", "physics", *keys], table)
 
 
 if __name__ == "__main__":

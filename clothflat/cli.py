@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import clothflat
+from clothflat.env.config import DEFAULT_PHYSICS, PHYSICS
 from clothflat.paths import out_file, out_folder
 
 
@@ -53,8 +54,8 @@ def _states_build(args: argparse.Namespace) -> None:
 def _states_info(args: argparse.Namespace) -> None:
     from clothflat.env.states import load_states
 
-    bank = load_states(args.name)
-    print(f"{len(bank)} states, split {bank.meta.get('split', 'all')}, seed {bank.meta.get('seed', '?')}, "
+    bank = load_states(args.name, args.physics)
+    print(f"{len(bank)} states, physics {bank.meta.get('physics', 'v1')}, split {bank.meta.get('split', 'all')}, seed {bank.meta.get('seed', '?')}, "
           f"hash {bank.meta['hash'][:12]}; per tier: {bank.tier_counts()}")
 
 
@@ -270,8 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0, help="the crumpling seed (the shipped bank: 0)")
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
     build.add_argument("--workers", type=int, default=1, help="processes crumpling in parallel")
-    build.add_argument("--physics", choices=["safe", "fast"], default="safe",
-                       help="crumple at the default (safe) physics or the fast preset")
+    build.add_argument("--physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
+                       help="crumple at this physics preset (docs/physics-v2.md; v1: no cloth-cloth contact)")
     build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")
@@ -335,8 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ray-address", help="address of a running Ray cluster (default: start Ray locally)")
     ev.add_argument("--device", default="cpu", help="torch device of a checkpoint: cpu, cuda")
     ev.add_argument("--label", help="the row's name in tables (default: the policy's)")
-    ev.add_argument("--physics", choices=["safe", "fast"], default="safe",
-                    help="the env's physics: the default (safe) or the fast preset")
+    ev.add_argument("--physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
+                    help="the env's physics preset, and of it the packaged bank for a named split")
     ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
                     help="planner overrides for checkpoints, e.g. population=2000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)

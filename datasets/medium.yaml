@@ -1,7 +1,8 @@
-# medium: about 4,000 episodes with the paper's proportions at the fast physics preset (ClothConfig.fast():
-# 40 minutes on 2 cores): the data-size point that fits the 60-minute generation budget.
+# medium: about 4,000 episodes with the paper's proportions at the fast physics preset (v2-fast; 1.0.0 at
+# v1-fast took 40 minutes on 2 cores): the data-size point that fits the 60-minute generation budget.
 name: medium
-version: 1.0.0
+version: 2.0.0
+physics: v2-fast  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1-fast
 description: The paper's data mixture at 4,000 episodes of 20 steps.
 seed: 0
 steps: 20
@@ -9,7 +10,6 @@ storage: image
 image_keys: [rgb, depth, mask]
 shard_episodes: 25
 states: dev
-env: {timestep: 0.01, solver_iterations: 10, noslip_iterations: 0}
 test_episodes: 40
 groups:
   - episodes: 3572

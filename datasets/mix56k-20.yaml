@@ -1,7 +1,8 @@
 # mix56k-20: the mix56k mixture at 1/20 of its size (2,805 episodes of 20 steps, the same proportions;
 # about an hour on 2 cores, minutes on a Ray cluster): a real slice of the paper's data.
 name: mix56k-20
-version: 1.0.0
+version: 2.0.0
+physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
 description: PlaNet-ClothPick's mixture at 1/20 of its size (2,800 train, 5 world-model test).
 seed: 0
 steps: 20

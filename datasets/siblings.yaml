@@ -1,7 +1,8 @@
 # siblings: 1,600 sibling groups of 8 candidate actions (12,800 one-step outcomes) from root states that the
 # paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 30 minutes on 2 cores).
 name: siblings
-version: 1.0.0
+version: 2.0.0
+physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
 description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,600 root states.
 seed: 7
 steps: 20

@@ -1,7 +1,7 @@
 """Mean NC per tier at steps 5, 10 and 20 for scripted experts on the eval bank (a markdown table).
 
     python experiments/eval_experts.py --policies oracle noisy-oracle random --per-tier 20 --steps 20
-    python experiments/eval_experts.py --physics fast     # the same at the fast physics preset (fidelity check)
+    python experiments/eval_experts.py --physics v1       # the same at physics v1 (no cloth-cloth contact)
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 from clothflat.cli import key_values  # noqa: E402
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states  # noqa: E402
-from clothflat.env.config import PHYSICS  # noqa: E402
+from clothflat.env.config import DEFAULT_PHYSICS, PHYSICS  # noqa: E402
 from clothflat.experts import POLICIES, make_policy  # noqa: E402
 from clothflat.eval.report import report_steps  # noqa: E402
 from clothflat.table import print_table  # noqa: E402
@@ -36,8 +36,8 @@ def run_episode(env: ClothFlattenEnv, policy, state: dict, steps: int) -> np.nda
 def evaluate(names: list[str], per_tier: int, steps: int, tiers: list[int], seed: int,
              config: ClothConfig | None = None) -> dict:
     """{policy: {tier: (episodes, steps + 1) NC}} on the first `per_tier` eval states of each tier."""
-    bank = load_states("eval")
     env = ClothFlattenEnv(config)
+    bank = load_states("eval", env.config.physics if env.config.physics != "custom" else DEFAULT_PHYSICS)
     results = {}
     try:
         for name in names:
@@ -76,8 +76,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--tiers", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--seed", type=int, default=0, help="policy seed = seed + state index")
-    parser.add_argument("--physics", choices=list(PHYSICS), default="safe",
-                        help="the default (safe) physics or the fast preset")
+    parser.add_argument("--physics", choices=list(PHYSICS), default=DEFAULT_PHYSICS,
+                        help="the physics preset, and the packaged bank of its version")
     parser.add_argument("--env", nargs="*", default=[], metavar="FIELD=VALUE",
                         help="ClothConfig overrides on top of --physics, e.g. noslip_iterations=2")
     args = parser.parse_args()

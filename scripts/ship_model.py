@@ -26,6 +26,7 @@ from safetensors.torch import load_file, save_file
 import clothflat.policies  # noqa: F401  (registers clothflat's policy types)
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.env import ClothConfig
 from clothflat.cli import key_values
 from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
 from clothflat.eval.runner import planet_actor
@@ -46,8 +47,9 @@ def dataset_rows(folder: Path) -> str:
         f"| dataset | recipe `{meta['name']}` v{meta['version']} (`datasets/{meta['name']}.yaml`, recipe hash "
         f"`{meta['recipe_hash'][:16]}`); `clothflat generate {meta['name']} --out DIR` at clothflat "
         f"{meta['clothflat_version']} remakes it byte for byte |",
-        f"| physics of the data | timestep {cloth['timestep']} s, {cloth['solver_iterations']} solver iterations, "
-        f"noslip {cloth['noslip_iterations']} (`cloth_config` in `meta/clothflat.json`) |",
+        f"| physics of the data | {ClothConfig.from_record(cloth).physics} (timestep {cloth['timestep']} s, "
+        f"{cloth['solver_iterations']} solver iterations, noslip {cloth['noslip_iterations']}, cloth-cloth contact "
+        f"{'on' if cloth.get('self_collision') else 'off'}; `cloth_config` in `meta/clothflat.json`) |",
         f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
 
 

@@ -107,7 +107,7 @@ def shard_specs(recipe: Recipe, shard: int, plan: list[EpisodeSpec] | None = Non
 
 def build_shard(recipe: Recipe, shard: int, root: Path, progress=None) -> Path:
     """Write shard `shard` as a LeRobot dataset at `root` (which must not exist)."""
-    bank = load_states(recipe.states)
+    bank = load_states(recipe.states, recipe.physics)
     features = dataset_features(recipe.image_keys, recipe.storage, recipe.cloth_config().image_size)
     ds = LeRobotDataset.create(f"clothflat/{recipe.name}", fps=FPS, features=features, root=root,
                                use_videos=recipe.storage == "video", video_backend=VIDEO_BACKEND)

@@ -80,6 +80,7 @@ def dataset_metadata(recipe: Recipe) -> dict:
         "version": recipe.version,
         "recipe": recipe.to_dict(),
         "recipe_hash": recipe.content_hash(),
+        "physics": recipe.cloth_config().physics,
         "cloth_config": recipe.cloth_config().to_dict(),  # the physics the episodes were simulated with
         "clothflat_version": clothflat.__version__,
         "lerobot_version": lerobot.__version__,

@@ -14,13 +14,14 @@ import numpy as np
 import yaml
 
 from clothflat.env import ClothConfig
+from clothflat.env.config import DEFAULT_PHYSICS, PHYSICS
 
 IMAGE_KEYS = ("rgb", "depth", "mask")
 STORAGES = ("image", "video")
 STARTS = ("crumpled", "flattened")
 SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
 _TOP_FIELDS = {"name", "version", "description", "seed", "steps", "storage", "image_keys", "shard_episodes",
-               "env", "states", "test_episodes", "groups", "siblings"}
+               "env", "states", "test_episodes", "groups", "siblings", "physics"}
 _GROUP_FIELDS = {"episodes", "start", "min_nc", "policies"}
 _ENTRY_FIELDS = {"policy", "fraction", "params"}
 
@@ -94,6 +95,7 @@ class Recipe:
     groups: tuple[Group, ...]
     description: str = ""
     siblings: SiblingSpec | None = None  # set: each episode is one sibling group (clothflat.data.siblings)
+    physics: str = DEFAULT_PHYSICS  # the physics preset the episodes are simulated at (and its bank)
 
     @property
     def episodes(self) -> int:
@@ -106,7 +108,7 @@ class Recipe:
 
     def cloth_config(self) -> ClothConfig:
         """The environment configuration: defaults with the recipe's overrides."""
-        return ClothConfig.from_dict({**ClothConfig().to_dict(), **self.env, "max_steps": self.steps})
+        return ClothConfig.for_physics(self.physics, **{**self.env, "max_steps": self.steps})
 
     def to_dict(self) -> dict:
         """Plain data in the recipe file's schema (globs expanded): `parse_recipe` reads it back."""
@@ -207,10 +209,12 @@ def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
              f"{list(keys)!r} must be distinct names from {IMAGE_KEYS}")
     shard = data.get("shard_episodes", 50)
     _require(_is_int(shard, 1), "shard_episodes", f"{shard!r} is not an int >= 1")
+    physics = data.get("physics", DEFAULT_PHYSICS)
+    _require(physics in PHYSICS, "physics", f"{physics!r} is not one of {', '.join(PHYSICS)}")
     env = data.get("env", {}) or {}
     _require(isinstance(env, dict), "env", "must be a mapping of ClothConfig fields")
     try:
-        ClothConfig.from_dict({**ClothConfig().to_dict(), **env})
+        ClothConfig.from_dict({**ClothConfig.for_physics(physics).to_dict(), **env})
     except (TypeError, ValueError) as err:
         raise RecipeError(f"recipe field 'env': {err}") from None
     states = data.get("states", "dev")
@@ -224,7 +228,7 @@ def parse_recipe(data: dict, registry: list[str] | None = None) -> Recipe:
     _require(_is_int(test, 0) and test < total, "test_episodes", f"{test!r} must be in [0, {total})")
     siblings = _parse_siblings(data.get("siblings"), _require)
     return Recipe(data["name"], version, seed, steps, storage, keys, shard, env, states, test, groups,
-                  str(data.get("description", "")), siblings)
+                  str(data.get("description", "")), siblings, physics)
 
 
 def _parse_group(g: dict, where: str, registry: list[str], check_params: bool) -> Group:

@@ -42,7 +42,8 @@ def build_xml(config: ClothConfig) -> str:
     return f"""
 <mujoco model="clothflat">
   <option timestep="{c.timestep}" integrator="Euler" solver="CG" iterations="{c.solver_iterations}"
-          tolerance="{c.solver_tolerance}" cone="elliptic" noslip_iterations="{c.noslip_iterations}"/>
+          tolerance="{c.solver_tolerance}" cone="elliptic" noslip_iterations="{c.noslip_iterations}"
+          ccd_iterations="{c.ccd_iterations}" ccd_tolerance="{c.ccd_tolerance}"/>
   <visual>
     <global offwidth="{max(c.image_size, 640)}" offheight="{max(c.image_size, 640)}"/>
     <quality shadowsize="0"/>
@@ -60,7 +61,7 @@ def build_xml(config: ClothConfig) -> str:
     <body name="gripper" mocap="true" pos="{' '.join(map(str, PARK_POSITION))}"/>
     <flexcomp name="cloth" type="grid" dim="2" count="{n} {n} 1" spacing="{c.spacing} {c.spacing} {c.spacing}"
               pos="0 0 {c.vertex_radius}" mass="{c.mass}" radius="{c.vertex_radius}" rgba="0.85 0.45 0.2 1">
-      <contact selfcollide="{selfcollide}" condim="3" friction="{c.friction}"/>
+      <contact selfcollide="{selfcollide}" condim="{c.cloth_condim}" friction="{c.friction}"/>
       <edge equality="true" solref="{c.edge_solref[0]} {c.edge_solref[1]}"/>
       <elasticity young="{c.young}" thickness="{c.thickness}" elastic2d="bend" damping="{c.damping}"/>
     </flexcomp>

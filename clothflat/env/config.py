@@ -7,7 +7,10 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 
-PHYSICS = ("safe", "fast")  # the names of the physics presets (ClothConfig.for_physics)
+PHYSICS = ("v2", "v2-fast", "v1", "v1-fast")  # the names of the physics presets (ClothConfig.for_physics)
+DEFAULT_PHYSICS = "v2"
+# Names that results and banks recorded before the physics had versions: the old default and fast presets.
+LEGACY_PHYSICS = {"safe": "v1", "fast": "v1-fast"}
 _TYPE_NAMES = {"float": "a finite number", "int": "an integer", "bool": "true or false",
                "tuple[float, float]": "a pair of finite numbers"}
 
@@ -47,18 +50,23 @@ class ClothConfig:
     damping: float = 1e-3  # elastic damping
     friction: float = 0.8  # sliding friction, cloth and table
     edge_solref: tuple[float, float] = (0.004, 1.0)  # stiffness of the edge equality
-    self_collision: bool = False  # cloth-cloth contacts (needs a longer solver; off by default)
+    self_collision: bool = True  # cloth-cloth contacts: layers cannot pass through each other
+    cloth_condim: int = 3  # contact dimensionality of the cloth: 3 = layers with friction (`friction`); 1 =
+    # frictionless cloth-cloth contact (the table's contacts take the larger condim, so it keeps friction)
 
-    # Physics (reference section 7). `ClothConfig.fast()` steps at 10 ms with 10 iterations and no noslip
-    # pass, 2.9x faster per action (README "Simulation speed and fidelity"); an action that diverges at
-    # the main settings is re-run once at the safe_* ones (a no-op when they are the same, as by default).
-    timestep: float = 0.005
-    solver_iterations: int = 30
+    # Physics: the defaults are physics "v2" (docs/physics-v2.md); `ClothConfig.for_physics` names the
+    # others ("v1": no cloth-cloth contact, the physics before 0.7.0; "-fast": fewer, longer steps). An
+    # action that diverges at the main settings is re-run once at the safe_* ones (a no-op when they are
+    # the same, as by default).
+    timestep: float = 0.01
+    solver_iterations: int = 15
     solver_tolerance: float = 1e-4
-    noslip_iterations: int = 2
+    noslip_iterations: int = 0
+    ccd_iterations: int = 35  # convex collision (cloth-cloth narrow phase) iterations, MuJoCo's default
+    ccd_tolerance: float = 1e-6  # and its tolerance, MuJoCo's default
     safe_timestep: float = 0.005
     safe_solver_iterations: int = 30
-    safe_noslip_iterations: int = 2
+    safe_noslip_iterations: int = 0
 
     # Pick-and-place primitive
     picker_radius: float = 0.015  # a vertex within max(radius, grid spacing) of the pick point can be grasped
@@ -98,12 +106,15 @@ class ClothConfig:
             "settle_velocity": self.settle_velocity > 0,
             "settle_steps_still": self.settle_steps_still >= 1,
             "resolution": self.resolution >= 3,
+            "cloth_condim": self.cloth_condim in (1, 3, 4, 6),
             "mass": self.mass > 0,
             "timestep": self.timestep > 0,
             "safe_timestep": self.safe_timestep > 0,
             "solver_iterations": self.solver_iterations >= 1,
             "safe_solver_iterations": self.safe_solver_iterations >= 1,
             "noslip_iterations": self.noslip_iterations >= 0,
+            "ccd_iterations": self.ccd_iterations >= 1,
+            "ccd_tolerance": self.ccd_tolerance > 0,
             "safe_noslip_iterations": self.safe_noslip_iterations >= 0,
             "image_size": self.image_size >= 8,
             "view_half_extent": self.view_half_extent > 0,
@@ -133,17 +144,22 @@ class ClothConfig:
         return np.stack([ix.ravel(), iy.ravel()], axis=1)
 
     @classmethod
-    def fast(cls, **fields) -> "ClothConfig":
-        """The fast physics preset: 10 ms steps, 10 solver iterations, no noslip pass (the safe settings stay
-        the fallback). Not the default: it changes what learned policies achieve (README)."""
-        return cls(**{"timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0, **fields})
+    def from_record(cls, values: dict) -> "ClothConfig":
+        """A config stored in a bank, dataset or result: one written before physics v2 existed (it has no
+        `cloth_condim`) ran at v1, so the fields it lacks are v1's, not today's defaults."""
+        return cls.from_dict(values if "cloth_condim" in values else {**_V1, **values})
 
     @classmethod
-    def for_physics(cls, physics: str) -> "ClothConfig":
-        """The default ('safe') or the fast ('fast') physics, by name; another name is refused."""
-        if physics not in PHYSICS:
-            raise ValueError(f"physics {physics!r}: choose one of {PHYSICS}")
-        return cls.fast() if physics == "fast" else cls()
+    def for_physics(cls, physics: str = DEFAULT_PHYSICS, **fields) -> "ClothConfig":
+        """The physics preset `physics` ('v2' the default, 'v2-fast', 'v1', 'v1-fast'; the legacy names
+        'safe' and 'fast' mean 'v1' and 'v1-fast'), with other `fields` set; another name is refused."""
+        return cls(**{**physics_settings(physics), **fields})
+
+    @property
+    def physics(self) -> str:
+        """The name of the physics preset whose settings this config has, or 'custom'."""
+        mine = {name: getattr(self, name) for name in PHYSICS_FIELDS}
+        return next((name for name in PHYSICS if physics_settings(name) == mine), "custom")
 
     def safe(self) -> "ClothConfig":
         """The same scene with the safe physics settings as its main ones (the defaults)."""
@@ -166,3 +182,28 @@ class ClothConfig:
             values["edge_solref"] = tuple(values["edge_solref"])
         return cls(**values)
 
+
+
+PHYSICS_FIELDS = ("self_collision", "cloth_condim", "timestep", "solver_iterations", "solver_tolerance",
+                  "noslip_iterations", "ccd_iterations", "ccd_tolerance", "safe_timestep", "safe_solver_iterations",
+                  "safe_noslip_iterations")
+_V1 = {"self_collision": False, "cloth_condim": 3, "timestep": 0.005, "solver_iterations": 30,
+       "solver_tolerance": 1e-4, "noslip_iterations": 2, "ccd_iterations": 35, "ccd_tolerance": 1e-6,
+       "safe_timestep": 0.005, "safe_solver_iterations": 30, "safe_noslip_iterations": 2}
+_V2 = {name: getattr(ClothConfig, name) for name in PHYSICS_FIELDS}  # the dataclass defaults
+_PRESETS = {"v2": _V2, "v2-fast": {**_V2, "timestep": 0.015, "solver_iterations": 10}, "v1": _V1,
+            "v1-fast": {**_V1, "timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0}}
+
+
+def physics_settings(physics: str) -> dict:
+    """The physics fields of the preset `physics` (a legacy name is read as its versioned one)."""
+    name = LEGACY_PHYSICS.get(physics, physics)
+    if name not in _PRESETS:
+        raise ValueError(f"physics {physics!r}: choose one of {', '.join(PHYSICS)}")
+    return dict(_PRESETS[name])
+
+
+def physics_name(physics: str) -> str:
+    """The versioned name of a physics preset ('safe' -> 'v1'); an unknown name is refused."""
+    physics_settings(physics)
+    return LEGACY_PHYSICS.get(physics, physics)

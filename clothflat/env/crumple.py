@@ -19,9 +19,9 @@ class CrumpleConfig:
 
     min_lift: float = 0.01  # lift height at intensity 0 (m)
     max_lift: float = 0.4  # lift height at intensity 1 (m), the authors' drop height
-    intensity_power: float = 1.0  # >1 favours gentle disturbances
+    intensity_power: float = 0.75  # >1 favours gentle disturbances, <1 hard ones
     drag_probability: float = 0.7
-    max_drag: float = 0.3  # drag distance at intensity 1 (m), at a height of `drag_height`
+    max_drag: float = 0.45  # drag distance at intensity 1 (m), at a height of `drag_height`
     drag_height: float = 0.1
     lift_speed: float = 0.8  # m/s
     flip_probability: float = 0.5
@@ -30,6 +30,16 @@ class CrumpleConfig:
     def to_dict(self) -> dict:
         """Plain-data form, for metadata files."""
         return asdict(self)
+
+    @classmethod
+    def for_physics(cls, physics: str) -> "CrumpleConfig":
+        """The crumple that goes with a physics preset's name: the defaults, tuned at v2 so that every tier
+        is populated (docs/physics-v2.md), and for v1 ('v1', 'v1-fast') the crumple its bank was made with."""
+        return cls(**V1_CRUMPLE) if physics.startswith("v1") else cls()
+
+
+# The crumple of physics v1 (clothflat 0.6 and before): at v2 its states were flatter (tier 4 halved).
+V1_CRUMPLE = {"intensity_power": 1.0, "max_drag": 0.3, "drag_probability": 0.7, "drag_height": 0.1}
 
 
 MAX_ATTEMPTS = 10
@@ -43,7 +53,8 @@ def crumple(sim: ClothSim, rng: np.random.Generator, config: CrumpleConfig | Non
     """
     for attempt in range(MAX_ATTEMPTS):
         try:
-            return {**_crumple_once(sim, rng, config or CrumpleConfig()), "attempt": attempt}
+            config = config or CrumpleConfig.for_physics(sim.config.physics)
+            return {**_crumple_once(sim, rng, config), "attempt": attempt}
         except SimulationDiverged:
             sim.divergences += 1
     raise SimulationDiverged(f"crumpling diverged {MAX_ATTEMPTS} times in a row")

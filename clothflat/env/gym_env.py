@@ -58,7 +58,7 @@ class ClothFlattenEnv(gym.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array' or None")
         self.config = config
-        self.crumple_config = crumple_config or CrumpleConfig()
+        self.crumple_config = crumple_config or CrumpleConfig.for_physics(config.physics)
         self.reward_name = reward
         self._reward = get_reward(reward)
         self.render_mode = render_mode

@@ -16,6 +16,7 @@ import numpy as np
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
+from clothflat.env.config import DEFAULT_PHYSICS, PHYSICS, ClothConfig
 from clothflat.env.gym_env import ClothFlattenEnv
 
 PIXELS_ID = "clothflat/ClothFlattenPixels-v0"
@@ -54,6 +55,7 @@ class ClothFlattenEnvConfig(EnvConfig):
     fps: int = 2
     episode_length: int = 20
     image_size: int = 64
+    physics: str = DEFAULT_PHYSICS  # a ClothConfig.for_physics name (`--env.physics=v1`)
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {"action": "action", "rgb": "observation.images.rgb",
@@ -68,6 +70,8 @@ class ClothFlattenEnvConfig(EnvConfig):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ValueError(f"env.{name}={value!r}: an integer >= {least}")
+        if self.physics not in PHYSICS:
+            raise ValueError(f"env.physics={self.physics!r}: choose one of {', '.join(PHYSICS)}")
         shape = (self.image_size, self.image_size, 3)
         self.features = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
                          "rgb": PolicyFeature(type=FeatureType.VISUAL, shape=shape),
@@ -79,4 +83,5 @@ class ClothFlattenEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        return {"max_steps": self.episode_length, "image_size": self.image_size}
+        return {"config": ClothConfig.for_physics(self.physics, max_steps=self.episode_length,
+                                                  image_size=self.image_size)}

@@ -13,14 +13,19 @@ import numpy as np
 from tqdm import tqdm
 
 from clothflat.env.cloth import ClothSim
-from clothflat.env.config import ClothConfig
+from clothflat.env.config import DEFAULT_PHYSICS, ClothConfig, physics_name
 from clothflat.env.crumple import CrumpleConfig, crumple
 
 BANK_FORMAT_VERSION = "1.0.0"
 # The authors' tier bins on the initial NC (reference section 1); NC outside every bin is untiered (-1).
 DEFAULT_TIER_BINS: tuple[tuple[float, float], ...] = ((0.9, 1.0), (0.65, 0.85), (0.55, 0.65), (0.4, 0.45), (0.0, 0.35))
 UNTIERED = -1
-PACKAGED_BANK = Path(__file__).parent / "banks" / "default-v1.npz"  # 1,000 states, seed 0
+BANKS = Path(__file__).parent / "banks"  # the packaged banks: 1,000 states each, seed 0, one per physics
+
+
+def packaged_bank(physics: str = DEFAULT_PHYSICS) -> Path:
+    """The packaged bank built at `physics` ('v1' and 'v1-fast' share v1's bank, 'v2' and 'v2-fast' v2's)."""
+    return BANKS / f"default-{physics_name(physics).split('-')[0]}.npz"
 
 
 def assign_tier(nc: float, bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS) -> int:
@@ -113,7 +118,7 @@ class StateBank:
 def _make_instances(args: tuple) -> list[tuple[np.ndarray, float]]:
     """Worker: crumple the given instances; each one's RNG derives from (seed, instance)."""
     indices, seed, cloth, crumple_cfg = args
-    sim = ClothSim(ClothConfig.from_dict(cloth))
+    sim = ClothSim(ClothConfig.from_record(cloth))
     out = []
     for i in indices:
         crumple(sim, np.random.default_rng([seed, i]), CrumpleConfig(**crumple_cfg))
@@ -135,7 +140,7 @@ def build_bank(
     if count < 1 or not 0 <= eval_count <= count:
         raise ValueError(f"need count >= 1 and 0 <= eval_count <= count, got count={count}, eval_count={eval_count}")
     cloth = cloth or ClothConfig()
-    crumple_config = crumple_config or CrumpleConfig()
+    crumple_config = crumple_config or CrumpleConfig.for_physics(cloth.physics)
     chunks = [list(range(i, min(i + 10, count))) for i in range(0, count, 10)]
     jobs = [(c, seed, cloth.to_dict(), crumple_config.to_dict()) for c in chunks]
     results: list[tuple[np.ndarray, float]] = []
@@ -159,6 +164,7 @@ def build_bank(
         "count": count,
         "eval_count": eval_count,
         "tier_bins": [list(b) for b in bins],
+        "physics": cloth.physics,
         "cloth": cloth.to_dict(),
         "crumple": crumple_config.to_dict(),
     }
@@ -180,12 +186,13 @@ def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
     return mask
 
 
-def load_states(name: str = "eval") -> StateBank:
-    """A bank by name: 'eval', 'dev' or 'all' of the default bank shipped with clothflat (1,000 states
-    built from seed 0), or the path of a bank file (all of it), or `PATH:eval` / `PATH:dev` for a split
-    of a bank file (e.g. the eval states of a bank built with `clothflat states build --seed ...`)."""
+def load_states(name: str = "eval", physics: str = DEFAULT_PHYSICS) -> StateBank:
+    """A bank by name: 'eval', 'dev' or 'all' of the bank shipped with clothflat for `physics` (1,000
+    states built from seed 0 at that physics), or the path of a bank file (all of it), or `PATH:eval` /
+    `PATH:dev` for a split of a bank file (e.g. the eval states of a bank built with `clothflat states
+    build --seed ...`)."""
     if name in ("eval", "dev", "all"):
-        return StateBank.load(PACKAGED_BANK).split(name)
+        return StateBank.load(packaged_bank(physics)).split(name)
     path, _, split = str(name).rpartition(":")
     if path and split in ("eval", "dev", "all"):
         return StateBank.load(path).split(split)

@@ -9,7 +9,8 @@ import numpy as np
 
 import clothflat
 from clothflat.cluster import init_ray
-from clothflat.env import ClothConfig, load_states
+from clothflat.env import load_states
+from clothflat.env.config import DEFAULT_PHYSICS, physics_name
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import make_actor, run_episodes, select_states
 from clothflat.threads import worker_pool
@@ -29,17 +30,17 @@ def check_device(device: str) -> None:
 
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
              workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
-             label: str | None = None, overrides: dict | None = None, physics: str = "safe") -> dict:
-    """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) at the `physics` preset ("safe", the
-    default, or "fast") and return the result dict."""
+             label: str | None = None, overrides: dict | None = None, physics: str = DEFAULT_PHYSICS) -> dict:
+    """Evaluate `policy` (a scripted name, `no-op` or a checkpoint) at the `physics` preset (see
+    `ClothConfig.for_physics`; a named bank split is that physics' packaged bank) and return the result."""
     overrides = overrides or {}
     for name, value, least in (("steps", steps, 1), ("workers", workers, 1), ("seed", seed, 0)):
         if value < least:
             raise ValueError(f"{name}={value}: at least {least}")
-    ClothConfig.for_physics(physics)  # refuses an unknown name before any work
+    physics = physics_name(physics)  # refuses an unknown name before any work
     check_device(device)
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
-    bank = load_states(states)
+    bank = load_states(states, physics)
     indices = select_states(bank, episodes)
     if not indices:
         raise ValueError(f"states {states!r}: the bank holds no states")

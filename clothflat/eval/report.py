@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from clothflat.env.config import physics_name
 from clothflat.jsonfiles import read_json
 
 REPORT_STEPS = (5, 10, 20)
@@ -61,10 +62,10 @@ DO_NOTHING_LABEL = "do nothing (initial NC)"  # the reference row every table en
 
 
 def markdown_table(results: list[dict], group: str = "all", paper: bool = False) -> str:
-    """One row per result for one group ('all' or 'tier N'), then the do-nothing reference row (the
-    initial NC of the first result's episodes), then the paper's rows if asked."""
+    """One row per result for one group ('all' or 'tier N'), each with the physics it ran at, then the
+    do-nothing reference row (the initial NC of the first result's episodes), then the paper's rows if asked."""
     steps = reported_steps(results[0]["summary"][group])
-    cells = ["policy", "eps", "NC0", *(f"NC / NI @{s}" for s in steps), "success", "mis-pick", "stopped",
+    cells = ["policy", "physics", "eps", "NC0", *(f"NC / NI @{s}" for s in steps), "success", "mis-pick", "stopped",
              "s/action (p95)", "params"]
     lines = ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
     for r in results:
@@ -72,19 +73,24 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
         at = "".join(f"{g[f'nc@{s}'][0]:.2f}±{g[f'nc@{s}'][1]:.2f} / {g[f'ni@{s}'][0]:.2f}±{g[f'ni@{s}'][1]:.2f} | "
                      for s in steps)
         label = str(r["label"]).replace("|", "\\|")  # a bar in a label would split the row's cells
-        lines.append(f"| {label} | {g['episodes']} | {g['initial_nc']:.2f} | {at}{g['success']:.2f} | "
+        lines.append(f"| {label} | {result_physics(r)} | {g['episodes']} | {g['initial_nc']:.2f} | {at}{g['success']:.2f} | "
                      f"{g['mispick_rate']:.2f} | {g.get('stop_rate', 0.0):.2f} | "
                      f"{g['s_per_action_mean']:.3f} ({g['s_per_action_p95']:.3f}) | "
                      f"{r.get('transition_parameters') or '-'} |")
     start = np.array([e["nc"][0] for e in _group_episodes(results[0], group)])
     still = "".join(f"{start.mean():.2f}±{start.std():.2f} / 0.00±0.00 | " for _ in steps)
-    lines.append(f"| {DO_NOTHING_LABEL} | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
+    lines.append(f"| {DO_NOTHING_LABEL} | {result_physics(results[0])} | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
     if paper and group == "all":
         for name, reported in PAPER_ROWS.items():
             paper_at = dict(zip(REPORT_STEPS, reported))
             vals = "".join(f"{paper_at[s][0]:.2f} / {paper_at[s][1]:.2f} | " if s in paper_at else "- | " for s in steps)
-            lines.append(f"| {name} (reported) | 57 | - | {vals}- | - | - | - | - |")
+            lines.append(f"| {name} (reported) | FleX | 57 | - | {vals}- | - | - | - | - |")
     return "\n".join(lines)
+
+
+def result_physics(result: dict) -> str:
+    """The physics a result was evaluated at, by its versioned name (results before 0.7.0 ran at v1)."""
+    return physics_name(result.get("config", {}).get("physics", "v1"))
 
 
 def _group_episodes(result: dict, group: str) -> list[dict]:

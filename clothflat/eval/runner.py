@@ -13,6 +13,7 @@ from clothflat.data.view import IMAGE as VIEW_IMAGE
 from clothflat.data.view import STATE as VIEW_STATE
 from clothflat.data.view import view_state
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
+from clothflat.env.config import DEFAULT_PHYSICS
 from clothflat.experts import POLICIES, make_policy
 from clothflat.jsonfiles import read_json
 from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy, SLACPolicy
@@ -263,11 +264,11 @@ def select_states(bank, episodes: int | None) -> list[int]:
 
 
 def run_episodes(spec: str, indices: list[int], states: str, steps: int, seed: int, device: str,
-                 overrides: dict, label: str | None = None, physics: str = "safe") -> list[dict]:
+                 overrides: dict, label: str | None = None, physics: str = DEFAULT_PHYSICS) -> list[dict]:
     """Worker: one env (at the `physics` preset) and one actor for a list of bank indices; `label` names its
     progress bar."""
     share_cores()  # in a Ray task: torch threads = the task's CPUs (a no-op elsewhere)
-    bank = load_states(states)
+    bank = load_states(states, physics)
     env = ClothFlattenEnv(ClothConfig.for_physics(physics))
     try:
         shared = make_actor(spec, seed, device, **overrides) if checkpoint_dir(spec) is not None else None

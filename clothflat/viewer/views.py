@@ -46,14 +46,15 @@ def replay_rollout(result: dict, index: int) -> dict:
     if not 0 <= index < len(result["episodes"]):
         raise ValueError(f"episode {index} is not in the result (it has {len(result['episodes'])})")
     e, config = result["episodes"][index], result["config"]
-    bank = load_states(config["states"])
+    physics = config.get("physics", "v1")  # results from before the physics had names ran at v1
+    bank = load_states(config["states"], physics)
     if config.get("bank_hash") not in (None, bank.meta.get("hash")):
         raise ValueError(f"the bank {config['states']!r} has hash {bank.meta.get('hash')}, the result was "
                          f"evaluated on {config['bank_hash']}: its actions would replay on other states")
     if not 0 <= e["bank_index"] < len(bank):
         raise ValueError(f"episode {index}'s bank index {e['bank_index']} is not in {config['states']!r} "
                          f"({len(bank)} states)")
-    env = ClothFlattenEnv(ClothConfig.for_physics(config.get("physics", "safe")))
+    env = ClothFlattenEnv(ClothConfig.for_physics(physics))
     try:
         obs, info = env.reset(options={"state": bank[e["bank_index"]]})
         frames = {k: [obs[k]] for k in ("rgb", "depth", "mask")}

@@ -161,7 +161,7 @@ def test_divergence_restores_the_pre_action_state(env, monkeypatch):
 
 
 def test_an_action_diverging_at_the_fast_settings_is_rerun_at_the_safe_ones(monkeypatch):
-    env = ClothFlattenEnv(ClothConfig.fast())
+    env = ClothFlattenEnv(ClothConfig.for_physics("v2-fast"))
     env.reset(seed=6)
     start = env.get_state()
     action = np.array([0.0, 0.0, 0.3, 0.2])
@@ -197,7 +197,7 @@ def test_a_mujoco_fatal_error_counts_as_diverging_and_the_action_is_rerun(monkey
     mujoco.FatalError from mj_step: the action is re-run at the safe settings instead of killing the run."""
     import mujoco
 
-    env = ClothFlattenEnv(ClothConfig.fast())
+    env = ClothFlattenEnv(ClothConfig.for_physics("v2-fast"))
     env.reset(seed=6)
     real_step, calls = mujoco.mj_step, []
 
@@ -214,13 +214,23 @@ def test_a_mujoco_fatal_error_counts_as_diverging_and_the_action_is_rerun(monkey
     env.close()
 
 
-def test_the_default_physics_is_the_safe_one_and_fast_is_a_preset():
-    default, fast = ClothConfig(), ClothConfig.fast()
-    assert default.safe() == default == ClothConfig.for_physics("safe")
-    assert (fast.timestep, fast.solver_iterations, fast.noslip_iterations) == (0.01, 10, 0)
-    assert fast.safe() == default and ClothConfig.for_physics("fast") == fast
-    with pytest.raises(ValueError, match="'quick'"):
+def test_the_default_physics_is_v2_and_the_presets_have_names():
+    default = ClothConfig()
+    assert default == ClothConfig.for_physics("v2") and default.physics == "v2" and default.self_collision
+    v1, v1_fast, v2_fast = (ClothConfig.for_physics(name) for name in ("v1", "v1-fast", "v2-fast"))
+    assert not v1.self_collision and (v1.timestep, v1.solver_iterations, v1.noslip_iterations) == (0.005, 30, 2)
+    assert (v1_fast.timestep, v1_fast.solver_iterations, v1_fast.noslip_iterations) == (0.01, 10, 0)
+    assert v1.safe() == v1 and v1_fast.safe() == v1  # the fast presets fall back to their own version's settings
+    assert v2_fast.self_collision and v2_fast.timestep > default.timestep and v2_fast.safe() == default.safe()
+    assert [ClothConfig.for_physics(n).physics for n in ("v2", "v2-fast", "v1", "v1-fast")] == \
+        ["v2", "v2-fast", "v1", "v1-fast"]
+    # the names results recorded before the physics had versions
+    assert ClothConfig.for_physics("safe") == v1 and ClothConfig.for_physics("fast") == v1_fast
+    assert ClothConfig(timestep=0.02).physics == "custom"
+    with pytest.raises(ValueError, match="'quick': choose one of v2, v2-fast, v1, v1-fast"):
         ClothConfig.for_physics("quick")
+    with pytest.raises(ValueError, match="cloth_condim"):
+        ClothConfig(cloth_condim=2)
     for field in ("safe_timestep", "solver_iterations", "safe_noslip_iterations"):
         with pytest.raises(ValueError, match=field):
             ClothConfig(**{field: -1})
@@ -302,10 +312,12 @@ def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_w
 @pytest.mark.parametrize("field, value, message", [
     ("fps", 0, "env.fps=0: an integer >= 1"), ("episode_length", 0, "env.episode_length=0"),
     ("image_size", -1, "env.image_size=-1: an integer >= 8"), ("task", "Other-v0", "one task is 'ClothFlattenPixels-v0'"),
+    ("physics", "v3", "env.physics='v3': choose one of v2, v2-fast, v1, v1-fast"),
 ])
 def test_the_lerobot_env_config_refuses_bad_fields_by_name(field, value, message):
     from clothflat.env.lerobot_env import ClothFlattenEnvConfig
 
-    assert ClothFlattenEnvConfig().gym_kwargs == {"max_steps": 20, "image_size": 64}
+    assert ClothFlattenEnvConfig().gym_kwargs == {"config": ClothConfig(max_steps=20, image_size=64)}
+    assert ClothFlattenEnvConfig(physics="v1").gym_kwargs["config"].physics == "v1"
     with pytest.raises(ValueError, match=message):
         ClothFlattenEnvConfig(**{field: value})

@@ -15,6 +15,7 @@ def small_bank():
 
 def test_eval_bank_is_stratified_and_each_nc_is_inside_its_tier_bin(env):
     bank = load_states("eval")
+    assert bank.meta["physics"] == env.config.physics == "v2" and len(load_states("all")) == 1000
     assert len(bank) == 100 and bank.tier_counts() == {t: 20 for t in range(5)}
     for i in range(0, len(bank), 9):
         _, info = env.reset(options={"state": bank[i]})
@@ -23,9 +24,14 @@ def test_eval_bank_is_stratified_and_each_nc_is_inside_its_tier_bin(env):
         assert lo <= info["nc"] <= hi
 
 
-def test_packaged_bank_reproduces_from_its_seed_byte_for_byte():
-    bank = load_states("eval")
+@pytest.mark.parametrize("physics", ["v2", "v1"])
+def test_packaged_bank_reproduces_from_its_seed_byte_for_byte(physics):
+    """Each physics has its bank, made by today's code from seed 0 (v1's: the bank of clothflat 0.6, so v1
+    simulates exactly what it did before v2 existed)."""
+    bank = load_states("eval", physics)
     meta = bank.meta
+    assert meta.get("physics", "v1") == physics and ClothConfig.from_record(meta["cloth"]).physics == physics
+    assert meta["crumple"] == CrumpleConfig.for_physics(physics).to_dict()
     picks = [0, 57]
     rebuilt = _make_instances(([int(bank.instance[i]) for i in picks], meta["seed"], meta["cloth"], meta["crumple"]))
     for (qpos, nc), i in zip(rebuilt, picks):

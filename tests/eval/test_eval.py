@@ -95,11 +95,11 @@ def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path
     b = write_result(other, tmp_path / "b")["json"]
     assert main(["report", str(a), str(b), "--paper", "--out", str(tmp_path / "r")]) == 0
     text = (tmp_path / "r" / "report.md").read_text()
-    assert "| oracle |" in text and "| other |" in text and "RGB2RGB (paper) (reported)" in text
+    assert "| oracle | v2 |" in text and "| other | v2 |" in text and "| RGB2RGB (paper) (reported) | FleX |" in text
     assert text.count("| do nothing (initial NC) |") == 6  # a reference row in every table
     assert (tmp_path / "r" / "report.png").exists()
     tier2 = markdown_table([oracle_result], "tier 2")
-    assert tier2.count("\n") == 3 and "| do nothing (initial NC) | 1 |" in tier2
+    assert tier2.count("\n") == 3 and "| do nothing (initial NC) | v2 | 1 |" in tier2
     assert "different states" not in capsys.readouterr().err  # the same five states
 
 
@@ -116,11 +116,11 @@ def test_report_of_results_on_different_states_says_so_and_keeps_the_shared_tier
 
 def test_report_notes_other_steps_or_physics_and_shared_labels(oracle_result, tmp_path, capsys):
     a = write_result(oracle_result, tmp_path / "a")["json"]
-    fast = {**oracle_result, "config": {**oracle_result["config"], "physics": "fast", "steps": 7}}
+    fast = {**oracle_result, "config": {**oracle_result["config"], "physics": "v1", "steps": 7}}
     b = write_result(fast, tmp_path / "b")["json"]
     assert main(["report", str(a), str(b)]) == 0
     err = capsys.readouterr().err
-    assert "differ in steps (5, 7)" in err and "differ in physics (safe, fast)" in err
+    assert "differ in steps (5, 7)" in err and "differ in physics (v2, v1)" in err
     assert "rows share a label (oracle); give each evaluation its own --label" in err
 
 
@@ -182,8 +182,11 @@ def test_a_split_of_a_bank_file_by_suffix(tmp_path):
 
 def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it():
     default = evaluate("mask-random", episodes=2, steps=2)
-    fast = evaluate("mask-random", episodes=2, steps=2, physics="fast")
-    assert default["config"]["physics"] == "safe" and fast["config"]["physics"] == "fast"
+    fast = evaluate("mask-random", episodes=2, steps=2, physics="v2-fast")
+    assert default["config"]["physics"] == "v2" and fast["config"]["physics"] == "v2-fast"
+    assert default["config"]["bank_hash"] == fast["config"]["bank_hash"]  # v2's bank serves both
+    old = evaluate("mask-random", episodes=2, steps=2, physics="safe")  # the legacy name of v1
+    assert old["config"]["physics"] == "v1" and old["config"]["bank_hash"] != default["config"]["bank_hash"]
     # the same seeded actions from the same states end differently under the other physics
     assert [e["nc"] for e in default["episodes"]] != [e["nc"] for e in fast["episodes"]]
     with pytest.raises(ValueError, match="'quick'"):

@@ -116,7 +116,7 @@ def test_depth_view_shows_the_cloth_height_and_the_mask_its_classes(dataset, tmp
 def test_a_fast_physics_rollout_replays_at_its_physics_and_a_changed_bank_is_refused(tmp_path):
     from clothflat.viewer.views import replay_rollout
 
-    result = evaluate("corner-pull", episodes=2, steps=3, seed=0, physics="fast")
+    result = evaluate("corner-pull", episodes=2, steps=3, seed=0, physics="v2-fast")
     assert list(replay_rollout(result, 1)["nc"]) == result["episodes"][1]["nc"]  # at the fast preset, exactly
     other = {**result, "config": {**result["config"], "bank_hash": "0" * 64}}
     with pytest.raises(ValueError, match="the result was evaluated on 0000"):
