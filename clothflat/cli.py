@@ -209,7 +209,12 @@ def _view(args: argparse.Namespace) -> None:
         Path(args.save).parent.mkdir(parents=True, exist_ok=True)
     elif sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise ValueError("no display to spawn the rerun viewer on: pass --save FILE.rrd and open it elsewhere")
-    if args.kind == "dataset":
+    if args.kind == "crumple":
+        if not args.source.isdigit():
+            raise ValueError(f"view crumple {args.source!r}: the source is the crumple's seed, an integer >= 0")
+        pairs = views.view_crumple(int(args.source), args.physics, args.save)
+        print("close pairs (layers through each other): " + ", ".join(f"{k} {v}" for k, v in pairs.items()))
+    elif args.kind == "dataset":
         views.view_dataset(args.source, args.episode, args.save)
     elif args.kind == "rollout":
         views.view_rollout(args.source, args.episode, args.save)
@@ -348,12 +353,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_report)
 
     view = sub.add_parser("view", help="rerun views: a dataset episode, an eval rollout, a model's predictions")
-    view.add_argument("kind", choices=["dataset", "rollout", "model"], help="what the source is")
-    view.add_argument("source", help="dataset folder, eval result.json, or checkpoint folder")
+    view.add_argument("kind", choices=["dataset", "rollout", "model", "crumple"], help="what the source is")
+    view.add_argument("source", help="dataset folder, eval result.json, checkpoint folder, or a crumple's seed")
     view.add_argument("--episode", type=int, default=0,
                       help="the episode: a dataset's episode index, or the position in a result's episodes")
     view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
     view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
+    view.add_argument("--physics", nargs="+", choices=PHYSICS, default=["v1", DEFAULT_PHYSICS],
+                      help="for `view crumple`: the physics presets side by side")
     view.set_defaults(func=_view)
 
     diag = sub.add_parser("diagnose", help="held-out model diagnostics: reconstruction, ΔNC error, sign accuracy")

@@ -11,14 +11,15 @@ import rerun.blueprint as rrb
 IMAGE_KEYS = ("rgb", "depth", "mask")
 
 TABLE_DEPTH = 1.0  # metres from the camera to the table (as planet_clothpick's world model assumes)
-HEIGHT_RANGE = (0.0, 0.03)  # metres above the table the depth view's colour map spans: the cloth's heights
+HEIGHT_RANGE = (0.0, 0.05)  # metres above the table the depth view's colour map spans: the heights of the
+# cloth's layers (at physics v2 a crumple's layers stack to 3-6 cm)
 HEIGHT_COLORMAP = rr.components.Colormap.Viridis
 TABLE, CLOTH = 0, 1  # mask class ids
 MASK_CLASSES = rr.AnnotationContext([
     rr.AnnotationInfo(id=TABLE, label="table", color=(70, 70, 80)),
     rr.AnnotationInfo(id=CLOTH, label="cloth", color=(255, 150, 30)),
 ])
-VIEW_NAMES = {"rgb": "rgb", "depth": "depth: cloth height 0-3 cm (viridis)",
+VIEW_NAMES = {"rgb": "rgb", "depth": "depth: cloth height 0-5 cm (viridis)",
               "mask": "mask: cloth (orange), table (grey)"}
 
 
@@ -34,14 +35,41 @@ def blueprint(model_keys: tuple[str, ...] = ()) -> rrb.Blueprint:
                                         column_shares=[4, 1]), collapse_panels=True)
 
 
-def open_recording(name: str, save: str | Path | None, model_keys: tuple[str, ...] = ()) -> rr.RecordingStream:
-    """A recording that writes `save` (headless) or, without it, spawns the viewer."""
+def crumple_blueprint(physics: tuple[str, ...]) -> rrb.Blueprint:
+    """One row per physics preset: its images and the cloth's mesh in 3-D, with the numbers at the side."""
+    rows = [rrb.Horizontal(*(rrb.Spatial2DView(origin=f"/crumple/{p}/{k}", name=f"{p}: {VIEW_NAMES[k]}")
+                             for k in IMAGE_KEYS),
+                           rrb.Spatial3DView(origin=f"/crumple/{p}/cloth", name=f"{p}: the cloth in 3-D"))
+            for p in physics]
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*rows), rrb.TextDocumentView(origin="/info", name="crumples"),
+                                        column_shares=[5, 1]), collapse_panels=True)
+
+
+def open_recording(name: str, save: str | Path | None, model_keys: tuple[str, ...] = (),
+                   layout: rrb.Blueprint | None = None) -> rr.RecordingStream:
+    """A recording that writes `save` (headless) or, without it, spawns the viewer; `layout` replaces the
+    episode blueprint."""
     rec = rr.RecordingStream("clothflat", recording_id=name)
+    layout = layout or blueprint(model_keys)
     if save:
-        rec.save(str(save), default_blueprint=blueprint(model_keys))
+        rec.save(str(save), default_blueprint=layout)
     else:
-        rec.spawn(default_blueprint=blueprint(model_keys))
+        rec.spawn(default_blueprint=layout)
     return rec
+
+
+def log_crumple(rec: rr.RecordingStream, physics: str, obs: dict, vertices: np.ndarray, triangles: np.ndarray) -> None:
+    """One physics preset's crumpled cloth: its observation and its mesh, coloured by height (mm above the
+    table, the depth view's colour map), so that stacked layers show in both."""
+    rec.log(f"crumple/{physics}", MASK_CLASSES, static=True)
+    rec.log(f"crumple/{physics}/rgb", rr.Image(obs["rgb"]), static=True)
+    rec.log(f"crumple/{physics}/depth", height_image(obs["depth"]), static=True)
+    rec.log(f"crumple/{physics}/mask", mask_image(obs["mask"]), static=True)
+    lo, hi = HEIGHT_RANGE
+    shade = np.clip((vertices[:, 2] - lo) / (hi - lo), 0, 1)
+    colours = (np.stack([shade, 0.6 * np.ones_like(shade), 1 - shade], axis=1) * 255).astype(np.uint8)
+    rec.log(f"crumple/{physics}/cloth", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
+                                                 vertex_colors=colours), static=True)
 
 
 def height_image(depth: np.ndarray) -> rr.DepthImage:

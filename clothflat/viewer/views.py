@@ -1,20 +1,23 @@
-"""`clothflat view dataset|rollout|model`: gather an episode and log it with `recording`."""
+"""`clothflat view dataset|rollout|model|crumple`: gather an episode (or crumples) and log it with `recording`."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 import torch
 
 from clothflat.data.cache import build_cache
 from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
-from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
+from clothflat.env import ClothConfig, ClothFlattenEnv, CrumpleConfig, load_states
 from clothflat.env.coverage import normalised_improvement
+from clothflat.env.fidelity import close_pairs
 from clothflat.eval.report import load_results
 from clothflat.eval.runner import planet_actor
 from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
-from clothflat.viewer.recording import log_cem, log_episode, log_model_views, open_recording
+from clothflat.viewer.recording import (crumple_blueprint, log_cem, log_crumple, log_episode, log_model_views,
+                                        open_recording)
 
 
 def dataset_episode(root: str | Path, index: int) -> tuple[dict, dict]:
@@ -79,6 +82,27 @@ def view_rollout(result_path: str | Path, index: int, save: str | Path | None = 
     log_episode(rec, episode, f"## {result['label']}, eval episode {index}\n\n- tier {e['tier']}\n"
                               f"- bank index {e['bank_index']}\n- NC {e['nc'][0]:.3f} -> {e['nc'][-1]:.3f}")
     rec.flush()
+
+
+def view_crumple(seed: int, physics: list[str], save: str | Path | None = None) -> dict[str, int]:
+    """Crumple the cloth from `seed` at each physics preset, with one crumple for all (the default one),
+    and log them side by side; returns the close pairs (layers through each other) of each."""
+    rec = open_recording(f"crumple-{seed}", save, layout=crumple_blueprint(tuple(physics)))
+    pairs, lines = {}, [f"## crumple seed {seed}", "", "the same draws of the default crumple at each physics", ""]
+    for name in physics:
+        env = ClothFlattenEnv(ClothConfig.for_physics(name), crumple_config=CrumpleConfig())
+        try:
+            obs, info = env.reset(seed=seed)
+            vertices, c = env.sim.vertices(), env.config
+            pairs[name] = close_pairs(vertices, c.resolution, c.vertex_radius)
+            log_crumple(rec, name, obs, vertices, env.sim.triangles)
+            lines.append(f"- **{name}**: NC {info['nc']:.3f}, {pairs[name]} close pairs, highest vertex "
+                         f"{1000 * (vertices[:, 2].max() - c.vertex_radius):.1f} mm over a flat one")
+        finally:
+            env.close()
+    rec.log("info", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.flush()
+    return pairs
 
 
 def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str | Path | None = None) -> None:

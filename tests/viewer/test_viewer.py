@@ -149,3 +149,18 @@ def test_view_without_save_on_a_machine_without_a_display_says_so(dataset, monke
     monkeypatch.setattr(sys, "platform", "linux")
     assert main(["view", "dataset", str(dataset)]) == 2
     assert "no display to spawn the rerun viewer on: pass --save FILE.rrd" in capsys.readouterr().err
+
+
+def test_crumple_view_shows_each_physics_side_by_side_with_its_close_pairs(tmp_path, capsys):
+    out = tmp_path / "crumple.rrd"
+    assert main(["view", "crumple", "6", "--save", str(out)]) == 0
+    printed = capsys.readouterr().out
+    v1, v2 = (int(printed.split(f"{name} ")[1].split(",")[0].split()[0]) for name in ("v1", "v2"))
+    assert v1 > 10 and v2 == 0  # the same draws: v1's layers pass through each other, v2's stack
+    rows = entity_rows(out)
+    for name in ("v1", "v2"):
+        assert all(rows[f"/crumple/{name}/{part}"] == 1 for part in ("rgb", "depth", "mask", "cloth"))
+    assert rows["/info"] == 1
+    verify(out)
+    assert main(["view", "crumple", "three", "--save", str(tmp_path / "x.rrd")]) == 2
+    assert "the source is the crumple's seed" in capsys.readouterr().err
