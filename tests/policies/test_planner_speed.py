@@ -5,9 +5,9 @@ measured by benchmarks/bench_planner.py --shipped, not here."""
 import pytest
 import torch
 
-from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import OneStepScorer, mlp_weights
+from tests.policies.test_views import _actions, batch  # noqa: F401 - batch is a fixture
 
 SHIPPED_LIKE = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, sequence_length=4, population=300,
                     iterations=6, head="nc", head_layers=5, action_local=True, views=8, planner_objective="gain",
@@ -17,16 +17,6 @@ SHIPPED_LIKE = dict(cnn_depth=8, embedding=256, deter=32, stoch=8, hidden=32, se
 def _policy(**overrides):
     torch.manual_seed(0)
     return PlaNetClothPickPolicy(PlaNetClothPickConfig(device="cpu", **{**SHIPPED_LIKE, **overrides})).eval()
-
-
-def _actions(n=200, seed=0):
-    return torch.rand(n, 1, 4, generator=torch.Generator().manual_seed(seed)) * 2 - 1
-
-
-@pytest.fixture
-def batch(env):
-    obs, _ = env.reset(seed=4)
-    return observation_to_lerobot(obs)
 
 
 def _belief(policy, batch):
@@ -46,7 +36,7 @@ def _plain_scores(policy, state, encoded, actions):
 def test_one_pass_over_the_views_scores_as_one_view_after_another(batch, overrides):
     policy = _policy(**overrides)
     state, encoded = _belief(policy, batch)
-    actions = _actions()
+    actions = _actions(200)
     fast = policy.view_scorer(state, encoded)(actions)
     assert fast.shape == (200,) and fast.dtype == torch.float32
     assert torch.allclose(fast, _plain_scores(policy, state, encoded, actions), atol=1e-6)
