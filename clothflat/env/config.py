@@ -191,7 +191,7 @@ _V1 = {"self_collision": False, "cloth_condim": 3, "timestep": 0.005, "solver_it
        "solver_tolerance": 1e-4, "noslip_iterations": 2, "ccd_iterations": 35, "ccd_tolerance": 1e-6,
        "safe_timestep": 0.005, "safe_solver_iterations": 30, "safe_noslip_iterations": 2}
 _V2 = {name: getattr(ClothConfig, name) for name in PHYSICS_FIELDS}  # the dataclass defaults
-_PRESETS = {"v2": _V2, "v2-fast": {**_V2, "timestep": 0.015, "solver_iterations": 10}, "v1": _V1,
+_PRESETS = {"v2": _V2, "v2-fast": {**_V2, "timestep": 0.02, "solver_iterations": 6}, "v1": _V1,
             "v1-fast": {**_V1, "timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0}}
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from clothflat.cli import main
 from clothflat.data.lerobot_io import observation_to_lerobot
-from clothflat.env import load_states
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.coverage import mask_nc_scale
 from clothflat.env.states import mask_readings
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
@@ -52,9 +52,10 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
     return stops
 
 
-def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
+def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one():
+    """On the physics and bank it was trained and measured on (v1)."""
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
-    bank = load_states("eval")
+    bank, env = load_states("eval", "v1"), ClothFlattenEnv(ClothConfig.for_physics("v1"))
     nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
     crumpled = np.flatnonzero(bank.tier == 4)[:4]
     assert len(nearly_flat) == 9
@@ -62,6 +63,7 @@ def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(env):
     # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
     assert all(_first_step_stops(policy, env, bank, nearly_flat))
     assert not any(_first_step_stops(policy, env, bank, crumpled))
+    env.close()
 
 
 def test_card_config_is_valid_json_with_the_acting_settings():
@@ -69,10 +71,14 @@ def test_card_config_is_valid_json_with_the_acting_settings():
     assert config["type"] == "planet_clothpick" and 0 <= config["stop_nc"] <= 1
 
 
-def test_shipped_mask_scale_is_what_the_env_shows_near_flat(env):
+@pytest.mark.parametrize("physics", ["v1", "v2"])
+def test_shipped_mask_scale_is_what_the_env_shows_near_flat(physics):
     # the stop rule's mask NC (pixels / stop_mask_scale) must match this env's camera: re-measure the scale
-    # on 40 near-flat dev states (experiments/mask_nc_scale.py measures all 900)
+    # on 40 near-flat dev states (experiments/mask_nc_scale.py measures all 900), at either physics
     config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
-    bank = load_states("dev")
-    pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:40])
+    bank, env = load_states("dev", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
+    try:
+        pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:40])
+    finally:
+        env.close()
     assert mask_nc_scale(pixels, nc, 0.9) == pytest.approx(config["stop_mask_scale"], rel=0.01)
