@@ -170,7 +170,7 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _report(args: argparse.Namespace) -> None:
-    from clothflat.eval.report import load_results, markdown_table, plot_results
+    from clothflat.eval.report import load_results, markdown_table, plot_results, reported_steps, tier_table
 
     if args.out:
         out_folder(args.out, "--out")
@@ -189,7 +189,12 @@ def _report(args: argparse.Namespace) -> None:
     if len(set(labels)) < len(labels):
         print(f"clothflat: note: rows share a label ({', '.join(sorted({x for x in labels if labels.count(x) > 1}))});"
               f" give each evaluation its own --label", file=sys.stderr)
-    text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
+    if args.by_tier:  # the paper's Table 2: rows of results, columns of tiers, one table per step
+        steps = [s for s in reported_steps(results[0]["summary"]["all"])
+                 if all(f"nc@{s}" in r["summary"]["all"] for r in results)]
+        text = "\n\n".join(f"### NC / NI at step {s}\n\n{tier_table(results, s, paper=args.paper)}" for s in steps)
+    else:
+        text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
     print(text)
     if args.out:
         out = Path(args.out)
@@ -349,6 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="lay several eval results side by side")
     rep.add_argument("results", nargs="+", help="result.json files of clothflat eval")
     rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
+    rep.add_argument("--by-tier", action="store_true",
+                     help="the paper's Table 2 layout: a row per result, a column per tier, a table per step")
     rep.add_argument("--out", help="also write report.md and report.png in this folder")
     rep.set_defaults(func=_report)
 

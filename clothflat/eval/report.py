@@ -8,6 +8,7 @@ import numpy as np
 
 from clothflat.env.config import physics_name
 from clothflat.jsonfiles import read_json
+from clothflat.table import markdown_table as markdown_table_rows
 
 REPORT_STEPS = (5, 10, 20)
 SETBACK = 0.2  # an action that loses more NC than this undoes a good step's work (thrashing)
@@ -86,6 +87,25 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
             vals = "".join(f"{paper_at[s][0]:.2f} / {paper_at[s][1]:.2f} | " if s in paper_at else "- | " for s in steps)
             lines.append(f"| {name} (reported) | FleX | 57 | - | {vals}- | - | - | - | - |")
     return "\n".join(lines)
+
+
+def tier_table(results: list[dict], step: int, paper: bool = False) -> str:
+    """The paper's Table 2 layout at one step: a row per result (then doing nothing, then the paper's rows
+    if asked), a column per tier and one for all tiers, each cell NC / NI at `step`."""
+    groups = [g for g in results[0]["summary"] if all(g in r["summary"] for r in results)]
+
+    def cell(row: dict) -> str:
+        return f"{row[f'nc@{step}'][0]:.2f} / {row[f'ni@{step}'][0]:.2f}" if f"nc@{step}" in row else "-"
+
+    rows = [(str(r["label"]).replace("|", "\\|"), result_physics(r), *(cell(r["summary"][g]) for g in groups))
+            for r in results]
+    first = results[0]["summary"]
+    rows.append((DO_NOTHING_LABEL, result_physics(results[0]), *(f"{first[g]['initial_nc']:.2f} / 0.00" for g in groups)))
+    if paper and step in REPORT_STEPS:
+        for name, reported in PAPER_ROWS.items():
+            nc, ni = dict(zip(REPORT_STEPS, reported))[step]
+            rows.append((f"{name} (reported)", "FleX", *("-" for _ in groups[:-1]), f"{nc:.2f} / {ni:.2f}"))
+    return markdown_table_rows(["policy", "physics", *groups], rows)
 
 
 def result_physics(result: dict) -> str:

@@ -276,3 +276,21 @@ def test_policy_paths_devices_and_banks_are_checked_before_any_episode(tmp_path,
 def test_a_label_with_a_bar_keeps_the_table_s_columns(oracle_result):
     table = markdown_table([{**oracle_result, "label": "a|b"}], "all")
     assert "a\\|b" in table and len({line.replace("\\|", "").count("|") for line in table.splitlines()}) == 1
+
+
+def test_report_by_tier_lays_out_the_papers_table_2(oracle_result, tmp_path, capsys):
+    a = write_result(oracle_result, tmp_path / "a")["json"]
+    b = write_result({**oracle_result, "label": "x|y"}, tmp_path / "b")["json"]
+    assert main(["report", str(a), str(b), "--by-tier", "--paper"]) == 0
+    out = capsys.readouterr().out
+    tables = out.split("### NC / NI at step ")[1:]
+    assert [t.split("\n")[0] for t in tables] == ["5"]  # the fixture's episodes have 5 steps
+    header, _, *rows = tables[0].strip().split("\n")[2:]
+    groups = list(oracle_result["summary"])
+    assert header == "| policy | physics | " + " | ".join(groups) + " |"
+    s = oracle_result["summary"]
+    expected = " | ".join(f"{s[g]['nc@5'][0]:.2f} / {s[g]['ni@5'][0]:.2f}" for g in groups)
+    assert rows[0] == f"| oracle | v2 | {expected} |" and rows[1].startswith("| x\\|y | v2 | ")
+    assert rows[2].startswith("| do nothing (initial NC) | v2 | ") and rows[2].endswith(
+        f"{s['all']['initial_nc']:.2f} / 0.00 |")
+    assert rows[3] == "| RGB2RGB (paper) (reported) | FleX | " + "- | " * (len(groups) - 1) + "0.78 / 0.54 |"
