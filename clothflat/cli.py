@@ -128,13 +128,20 @@ def _train(args: argparse.Namespace, extra: list[str]) -> None:
     if stock_type(extra):  # TD-MPC, ACT, ...: stock lerobot-train on a one-camera view
         out = train_stock(extra)
     else:
+        from clothflat.data.lerobot_io import CLOTHFLAT_META
+        from clothflat.env import ClothConfig
         from clothflat.eval.runner import training_evaluator
+        from clothflat.jsonfiles import read_json
         from clothflat.training.flags import parse_train_flags
         from clothflat.training.train import train
 
         cfg = parse_train_flags(extra)
         out_folder(cfg.output_dir, "--output_dir")
-        out = train(cfg, evaluate=training_evaluator(cfg.eval_episodes) if cfg.eval_freq else None)
+        evaluate = None
+        if cfg.eval_freq:  # at the physics the training data was made at
+            physics = ClothConfig.from_record(read_json(Path(cfg.dataset_root) / CLOTHFLAT_META)["cloth_config"]).physics
+            evaluate = training_evaluator(cfg.eval_episodes, physics=physics if physics in PHYSICS else DEFAULT_PHYSICS)
+        out = train(cfg, evaluate=evaluate)
     if os.environ.get("RANK", "0") != "0":
         return  # under torchrun, rank 0 reports
     print(f"checkpoints in {out / 'checkpoints'} (last: {out / 'checkpoints' / 'last'})")
@@ -170,7 +177,8 @@ def _eval(args: argparse.Namespace) -> None:
 
 
 def _report(args: argparse.Namespace) -> None:
-    from clothflat.eval.report import load_results, markdown_table, plot_results, reported_steps, tier_table
+    from clothflat.eval.report import (load_results, markdown_table, paired_table, plot_results, reported_steps,
+                                       tier_table)
 
     if args.out:
         out_folder(args.out, "--out")
@@ -195,6 +203,10 @@ def _report(args: argparse.Namespace) -> None:
         text = "\n\n".join(f"### NC / NI at step {s}\n\n{tier_table(results, s, paper=args.paper)}" for s in steps)
     else:
         text = "\n\n".join(f"### {g}\n\n{markdown_table(results, g, paper=args.paper)}" for g in groups)
+    if args.paired:
+        if len(results) < 2:
+            raise ValueError("--paired compares results with the first: give at least two")
+        text += f"\n\n### paired differences (each result minus the first, same states)\n\n{paired_table(results)}"
     print(text)
     if args.out:
         out = Path(args.out)
@@ -354,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="lay several eval results side by side")
     rep.add_argument("results", nargs="+", help="result.json files of clothflat eval")
     rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
+    rep.add_argument("--paired", action="store_true",
+                     help="add each result's paired NC difference from the first, ± its standard error")
     rep.add_argument("--by-tier", action="store_true",
                      help="the paper's Table 2 layout: a row per result, a column per tier, a table per step")
     rep.add_argument("--out", help="also write report.md and report.png in this folder")

@@ -108,6 +108,25 @@ def tier_table(results: list[dict], step: int, paper: bool = False) -> str:
     return markdown_table_rows(["policy", "physics", *groups], rows)
 
 
+def paired_table(results: list[dict]) -> str:
+    """Each result against the first on the states both evaluated (the same bank and bank index): the mean
+    per-state difference of NC at each report step, ± its standard error, and how many states were paired."""
+    base = results[0]
+    by_state = {(base["config"].get("bank_hash"), e["bank_index"]): e for e in base["episodes"]}
+    steps = reported_steps(base["summary"]["all"])
+    rows = []
+    for r in results[1:]:
+        pairs = [(e, by_state[key]) for e in r["episodes"]
+                 if (key := (r["config"].get("bank_hash"), e["bank_index"])) in by_state]
+        cells = []
+        for s in steps:
+            diff = np.array([e["nc"][s] - b["nc"][s] for e, b in pairs if len(e["nc"]) > s])
+            se = diff.std(ddof=1) / np.sqrt(len(diff)) if len(diff) > 1 else float("nan")
+            cells.append(f"{diff.mean():+.3f} ± {se:.3f}" if len(diff) else "-")
+        rows.append((str(r["label"]).replace("|", "\\|"), len(pairs), *cells))
+    return markdown_table_rows([f"minus {base['label']}", "states", *(f"NC @{s}" for s in steps)], rows)
+
+
 def result_physics(result: dict) -> str:
     """The physics a result was evaluated at, by its versioned name (results before 0.7.0 ran at v1)."""
     return physics_name(result.get("config", {}).get("physics", "v1"))

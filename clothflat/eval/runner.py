@@ -229,15 +229,15 @@ def rollout(env: ClothFlattenEnv, actor, state: dict, steps: int) -> dict:
             "stop": stop}
 
 
-def training_evaluator(episodes: int, steps: int = 20, states: str = "eval"):
+def training_evaluator(episodes: int, steps: int = 20, states: str = "eval", physics: str = DEFAULT_PHYSICS):
     """`train(evaluate=...)`'s callback for `--eval_freq`: the policy being trained acts on the first
-    `episodes` states of `states` (tiers in turn) for `steps` steps; it returns the mean NC at the start
-    and at the end, and the share of episodes the policy stopped."""
-    bank = load_states(states)
+    `episodes` states of `states` (tiers in turn; a named split is `physics`' bank) for `steps` steps at
+    `physics`; it returns the mean NC at the start and at the end, and the share of episodes it stopped."""
+    bank = load_states(states, physics)
     indices = select_states(bank, episodes)
 
     def evaluate(policy, step: int) -> dict:
-        env = ClothFlattenEnv()
+        env = ClothFlattenEnv(ClothConfig.for_physics(physics))
         try:
             runs = [rollout(env, PolicyActor(policy), bank[i], steps) for i in indices]
         finally:

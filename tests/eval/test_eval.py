@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from clothflat.cli import main
@@ -294,3 +295,18 @@ def test_report_by_tier_lays_out_the_papers_table_2(oracle_result, tmp_path, cap
     assert rows[2].startswith("| do nothing (initial NC) | v2 | ") and rows[2].endswith(
         f"{s['all']['initial_nc']:.2f} / 0.00 |")
     assert rows[3] == "| RGB2RGB (paper) (reported) | FleX | " + "- | " * (len(groups) - 1) + "0.78 / 0.54 |"
+
+
+def test_report_paired_differences_are_per_state_with_their_standard_error(oracle_result, tmp_path, capsys):
+    a = write_result(oracle_result, tmp_path / "a")["json"]
+    shifted = {**oracle_result, "label": "better", "episodes": [
+        {**e, "nc": [x + 0.01 * (i + 1) for x in e["nc"]]} for i, e in enumerate(oracle_result["episodes"])]}
+    b = write_result(shifted, tmp_path / "b")["json"]
+    assert main(["report", str(a), str(b), "--paired"]) == 0
+    header, _, row = capsys.readouterr().out.split("### paired differences")[1].strip().split("\n")[-3:]
+    diffs = 0.01 * np.arange(1, 6)  # five states, each raised by its own amount
+    se = diffs.std(ddof=1) / np.sqrt(5)
+    assert header == "| minus oracle | states | NC @5 |"  # the fixture's episodes have 5 steps
+    assert row == f"| better | 5 | {diffs.mean():+.3f} ± {se:.3f} |"
+    assert main(["report", str(a), "--paired"]) == 2
+    assert "--paired compares results with the first" in capsys.readouterr().err
