@@ -64,9 +64,23 @@ def test_materialised_augmentation_keeps_actions_on_the_cloth(dataset, tmp_path)
     assert np.array_equal(augmented.arrays["rgb"][: source.episode_length[0]],
                           source.arrays["rgb"][: source.episode_length[0]])  # the first copy is the original
     moved = ~np.asarray(augmented.arrays["mispick"]) & ~np.asarray(augmented.arrays["is_terminal"])
-    size = augmented.arrays["mask"].shape[1]
-    rows, cols = pixel_to_index(np.asarray(augmented.arrays["action"])[moved, :2], size).T
-    assert np.asarray(augmented.arrays["mask"])[np.flatnonzero(moved), rows, cols].mean() > 0.9
+    masks = np.asarray(augmented.arrays["mask"]).astype(bool)
+    size = masks.shape[1]
+    padded = np.pad(masks, ((0, 0), (1, 1), (1, 1)))
+    near = np.zeros_like(masks)  # the mask grown by one pixel: a transformed pick may round to a neighbour
+    for dr in range(3):
+        for dc in range(3):
+            near |= padded[:, dr:dr + size, dc:dc + size]
+    picks = pixel_to_index(np.asarray(augmented.arrays["action"])[:, :2], size)
+    starts = np.r_[0, np.cumsum(augmented.episode_length)]
+    original_on = []
+    for e in range(source.num_episodes):  # an episode's copies follow it: the original, then two transforms
+        frames = [np.flatnonzero(moved[starts[3 * e + k]:starts[3 * e + k + 1]]) + starts[3 * e + k] for k in range(3)]
+        on = masks[frames[0], picks[frames[0], 0], picks[frames[0], 1]]
+        original_on += list(on)
+        for copy in frames[1:]:  # each copy keeps the original's on-cloth picks on the cloth, up to rounding
+            assert (near[copy, picks[copy, 0], picks[copy, 1]] >= on).all()
+    assert np.mean(original_on) > 0.8  # a grasp reaches up to 2 cm: a few real picks lie just off the mask
     with pytest.raises(ValueError, match="copies"):
         augment_dataset(dataset, tmp_path / "x", copies=9, version="v0.3.0")
     for same_or_older in ("v0.1.0", "v0.0.9"):  # the source's version is 0.1.0
