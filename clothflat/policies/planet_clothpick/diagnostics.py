@@ -84,7 +84,9 @@ def diagnose(policy, root: str | Path, split: str = "test", max_episodes: int = 
     out["change_mse"] = float(((predicted - true_change) ** 2)[plain].mean())
     out["change_mse_no_change"] = float((true_change ** 2)[plain].mean())
     out["sign_accuracy"] = float((torch.sign(predicted) == torch.sign(true_change))[moved].float().mean())
-    out["correlation"] = float(np.corrcoef(predicted[plain].numpy(), true_change[plain].numpy())[0, 1])
+    x, y = predicted[plain].numpy(), true_change[plain].numpy()
+    defined = len(x) > 1 and x.std() > 0 and y.std() > 0  # else no correlation (too few steps, or constant)
+    out["correlation"] = float(np.corrcoef(x, y)[0, 1]) if defined else float("nan")
     out["non_penalty_steps"] = int(plain.sum())
     out["beats_no_change"] = out["change_mse"] < out["change_mse_no_change"]
     return out
