@@ -38,7 +38,7 @@ from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClo
 from clothflat.table import print_table
 
 
-# planner rows: the baseline, ours, and ours with each lever of the [learning] issue (config overrides)
+# planner rows: the baseline, ours, and ours with each lever of the learning bar (config overrides)
 VARIANTS = {
     "straightforward": {},
     "ours, all iterations": {},

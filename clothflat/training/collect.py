@@ -1,4 +1,4 @@
-"""The planner in the loop (PlaNet's own data collection; lever 4 of [learning]).
+"""The planner in the loop (PlaNet's own data collection; one of the learning bar's levers).
 
 Every `collect_every` updates from `collect_start` on, the model being trained acts with its own planner
 (ClothMaskPick-MPC, no stop rule: its mistakes on flat cloth are what it should see) for `collect_episodes`

@@ -1,4 +1,4 @@
-"""The [learning] levers: action-local and Fourier conditioning, and the stop rule."""
+"""The learning bar's levers: action-local and Fourier conditioning, and the stop rule."""
 
 import numpy as np
 import pytest
