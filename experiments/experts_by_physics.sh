@@ -17,3 +17,7 @@ for p in $physics; do
   for policy in $policies; do results+=("$out/$p/$policy/result.json"); done
   clothflat report "${results[@]}" --paper --out "$out/$p"
 done
+# every physics in one table per step, the paper's layout (the do-nothing row is the first physics')
+all=()
+for p in $physics; do for policy in $policies; do all+=("$out/$p/$policy/result.json"); done; done
+clothflat report "${all[@]}" --by-tier --paper > "$out/by_tier.md"
