@@ -56,8 +56,8 @@ class ClothConfig:
 
     # Physics: the defaults are physics "v2" (docs/physics-v2.md); `ClothConfig.for_physics` names the
     # others ("v1": no cloth-cloth contact, the physics before 0.7.0; "-fast": fewer, longer steps). An
-    # action that diverges at the main settings is re-run once at the safe_* ones (a no-op when they are
-    # the same, as by default).
+    # action that diverges at the main settings is re-run once at the safe_* ones (at v1 they are the
+    # same, so nothing is re-run).
     timestep: float = 0.01
     solver_iterations: int = 15
     solver_tolerance: float = 1e-4
@@ -162,7 +162,7 @@ class ClothConfig:
         return next((name for name in PHYSICS if physics_settings(name) == mine), "custom")
 
     def safe(self) -> "ClothConfig":
-        """The same scene with the safe physics settings as its main ones (the defaults)."""
+        """The same scene with its safe_* physics settings as its main ones."""
         return replace(self, timestep=self.safe_timestep, solver_iterations=self.safe_solver_iterations,
                        noslip_iterations=self.safe_noslip_iterations)
 
@@ -181,7 +181,6 @@ class ClothConfig:
         if isinstance(values.get("edge_solref"), list):  # JSON and YAML give lists
             values["edge_solref"] = tuple(values["edge_solref"])
         return cls(**values)
-
 
 
 PHYSICS_FIELDS = ("self_collision", "cloth_condim", "timestep", "solver_iterations", "solver_tolerance",

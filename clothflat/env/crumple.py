@@ -38,7 +38,8 @@ class CrumpleConfig:
         return cls(**V1_CRUMPLE) if physics.startswith("v1") else cls()
 
 
-# The crumple of physics v1 (clothflat 0.6 and before): at v2 its states were flatter (tier 4 halved).
+# The crumple of physics v1 (clothflat 0.6 and before): at v2 it left the cloth flatter (6 of 100 states in
+# tier 4, against 30 at v1).
 V1_CRUMPLE = {"intensity_power": 1.0, "max_drag": 0.3, "drag_probability": 0.7, "drag_height": 0.1}
 
 
