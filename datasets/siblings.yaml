@@ -1,9 +1,11 @@
-# siblings: 1,600 sibling groups of 8 candidate actions (12,800 one-step outcomes) from root states that the
-# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 30 minutes on 2 cores).
+# siblings: 1,280 sibling groups of 8 candidate actions (10,240 one-step outcomes) from root states that the
+# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 32 minutes on 2 cores at v2).
+# 1.0.0 had 1,600 groups at v1 (20 minutes); at v2 small-half takes 26 minutes, so 1,280 groups keep the two
+# inside the 60 minutes of generation that a run's data may cost.
 name: siblings
 version: 2.0.0
 physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
-description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,600 root states.
+description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,280 root states.
 seed: 7
 steps: 20
 storage: image
@@ -13,7 +15,7 @@ states: dev
 test_episodes: 16
 siblings: {candidates: 8, lead_steps: 6, noisy: 2, noise: 0.1}
 groups:
-  - episodes: 1440
+  - episodes: 1152
     start: crumpled
     policies:
       - {policy: random, fraction: 0.1}
@@ -21,7 +23,7 @@ groups:
       - {policy: [oracle, "fold-*"], fraction: 0.4}
       - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
       - {policy: mix, fraction: 0.1}
-  - episodes: 160
+  - episodes: 128
     start: flattened
     min_nc: 0.85
     policies:

@@ -7,8 +7,12 @@ from pathlib import Path
 
 PREFIX = "pretrained:"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
-# names that shipped earlier under another name: old name -> (new name, the version that renamed it)
-RENAMED = {"cpu-small-60min": ("cpu-small", "0.6.0")}
+# names that shipped earlier under another name: old name -> (its weights' name now, since which version)
+# (cpu-small-60min was renamed cpu-small in 0.6.0, and that cpu-small-v1 in 0.7.0)
+RENAMED = {"cpu-small-60min": ("cpu-small-v1", "0.7.0")}
+# names that shipped earlier and were dropped: name -> the version that dropped it (its folder, card included,
+# stays in git history)
+RETIRED = {"cpu-small-rgb": "0.7.0"}
 
 
 def shipped_models() -> list[str]:
@@ -29,8 +33,13 @@ def resolve_pretrained(spec: str) -> Path:
         raise ValueError(f"{spec!r} is not a pretrained name: use {PREFIX}NAME")
     name, shipped = str(spec)[len(PREFIX):], shipped_models()
     if name not in shipped:
-        renamed = f" (renamed {PREFIX}{RENAMED[name][0]} in clothflat {RENAMED[name][1]})" if name in RENAMED else ""
-        raise ValueError(f"no shipped model named {name!r}{renamed}; shipped: {', '.join(shipped) or 'none'}")
+        why = ""
+        if name in RENAMED:
+            why = f" (now {PREFIX}{RENAMED[name][0]}, since clothflat {RENAMED[name][1]})"
+        elif name in RETIRED:
+            why = (f" (dropped in clothflat {RETIRED[name]}; its folder and card are in git history: "
+                   f"git log --diff-filter=D -- clothflat/pretrained/{name})")
+        raise ValueError(f"no shipped model named {name!r}{why}; shipped: {', '.join(shipped) or 'none'}")
     return SHIPPED_DIR / name
 
 

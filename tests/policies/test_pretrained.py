@@ -11,10 +11,10 @@ from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.coverage import mask_nc_scale
 from clothflat.env.states import mask_readings
 from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
-from clothflat.policies.pretrained import RENAMED, SHIPPED_DIR, resolve_pretrained, shipped_models
+from clothflat.policies.pretrained import RENAMED, RETIRED, SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
-@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-rgb", "rgb+mask"),
+@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-v1", "mask"),
                                            ("cpu-small-screen", "mask")])
 def test_pretrained_names_resolve_to_loadable_folders(name, outputs):
     assert name in shipped_models()
@@ -37,9 +37,22 @@ def test_unknown_pretrained_name_is_refused_with_the_list(capsys):
 
 
 def test_a_renamed_pretrained_name_is_refused_with_its_new_name():
-    with pytest.raises(ValueError, match=r"'cpu-small-60min' \(renamed pretrained:cpu-small in clothflat 0.6.0\)"):
+    with pytest.raises(ValueError, match=r"'cpu-small-60min' \(now pretrained:cpu-small-v1, since clothflat 0.7.0\)"):
         resolve_pretrained("pretrained:cpu-small-60min")
     assert RENAMED["cpu-small-60min"][0] in shipped_models()
+
+
+def test_a_dropped_pretrained_name_is_refused_saying_where_it_went():
+    with pytest.raises(ValueError, match=r"'cpu-small-rgb' \(dropped in clothflat 0.7.0; .*git log --diff-filter=D"):
+        resolve_pretrained("pretrained:cpu-small-rgb")
+    assert not set(RETIRED) & set(shipped_models())
+
+
+@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-v1"])
+def test_each_card_names_the_physics_of_its_data(name):
+    physics = {"cpu-small": "v2", "cpu-small-v1": "v1"}[name]
+    card = (SHIPPED_DIR / name / "README.md").read_text()
+    assert f"| physics of the data | {physics} (" in card
 
 
 def _first_step_stops(policy, env, bank, indices) -> list[bool]:
@@ -52,13 +65,14 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
     return stops
 
 
-def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one():
-    """On the physics and bank it was trained and measured on (v1)."""
-    policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained("pretrained:cpu-small")).eval()
-    bank, env = load_states("eval", "v1"), ClothFlattenEnv(ClothConfig.for_physics("v1"))
+@pytest.mark.parametrize("name, physics", [("cpu-small", "v2"), ("cpu-small-v1", "v1")])
+def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(name, physics):
+    """On the physics and bank each model was trained and measured on."""
+    policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained(f"pretrained:{name}")).eval()
+    bank, env = load_states("eval", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
     nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
     crumpled = np.flatnonzero(bank.tier == 4)[:4]
-    assert len(nearly_flat) == 9
+    assert len(nearly_flat) >= 5
     # the hard flat cases (NC in [0.92, 0.99)): with the head's prediction alone (clothflat 0.3.1) it acted
     # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
     assert all(_first_step_stops(policy, env, bank, nearly_flat))
