@@ -1,7 +1,7 @@
 # siblings: 1,280 sibling groups of 8 candidate actions (10,240 one-step outcomes) from root states that the
-# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (about 32 minutes on 2 cores at v2).
-# 1.0.0 had 1,600 groups at v1 (20 minutes); at v2 small-half takes 26 minutes, so 1,280 groups keep the two
-# inside the 60 minutes of generation that a run's data may cost.
+# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (31 minutes on 2 cores at v2).
+# 1.0.0 had 1,600 groups at v1 (20 minutes); at v2 small-half takes 26-31 minutes, so 1,280 groups aim to keep
+# the two inside the 60 minutes of generation that a run's data may cost (62 minutes on 2026-12-21's slower machine).
 name: siblings
 version: 2.0.0
 physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1

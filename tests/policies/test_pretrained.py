@@ -48,9 +48,8 @@ def test_a_dropped_pretrained_name_is_refused_saying_where_it_went():
     assert not set(RETIRED) & set(shipped_models())
 
 
-@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-v1"])
-def test_each_card_names_the_physics_of_its_data(name):
-    physics = {"cpu-small": "v2", "cpu-small-v1": "v1"}[name]
+@pytest.mark.parametrize("name, physics", [("cpu-small", "v2"), ("cpu-small-v1", "v1")])
+def test_each_card_names_the_physics_of_its_data(name, physics):
     card = (SHIPPED_DIR / name / "README.md").read_text()
     assert f"| physics of the data | {physics} (" in card
 
@@ -72,7 +71,7 @@ def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(name, ph
     bank, env = load_states("eval", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
     nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
     crumpled = np.flatnonzero(bank.tier == 4)[:4]
-    assert len(nearly_flat) >= 5
+    assert len(nearly_flat) == 9  # in both physics' eval banks
     # the hard flat cases (NC in [0.92, 0.99)): with the head's prediction alone (clothflat 0.3.1) it acted
     # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
     assert all(_first_step_stops(policy, env, bank, nearly_flat))
