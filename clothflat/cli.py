@@ -219,6 +219,13 @@ def _report(args: argparse.Namespace) -> None:
 def _view(args: argparse.Namespace) -> None:
     from clothflat.viewer import views
 
+    if args.kind == "model" and args.figure:
+        _model_figure(args)
+        return
+    if len(args.source) > 1:
+        raise ValueError(f"view {args.kind} takes one source, not {len(args.source)} "
+                         "(several checkpoints only with `view model --figure FILE.png`)")
+    args.source = args.source[0]
     if args.save:
         out_file(args.save, "--save")
         if Path(args.save).suffix != ".rrd":  # so that no dataset or result file is written over
@@ -240,6 +247,17 @@ def _view(args: argparse.Namespace) -> None:
             raise ValueError("view model needs --dataset DIR")
         views.view_model(args.source, args.dataset, args.episode, args.save)
     print(f"wrote {args.save}" if args.save else "sent to the rerun viewer")
+
+
+def _model_figure(args: argparse.Namespace) -> None:
+    from clothflat.viewer.figures import reconstruction_figure
+
+    if Path(args.figure).suffix != ".png":
+        raise ValueError(f"--figure {args.figure}: the figure's name ends in .png")
+    if not args.dataset:
+        raise ValueError("view model needs --dataset DIR")
+    out_file(args.figure, "--figure")
+    print(f"wrote {reconstruction_figure(args.source, args.dataset, args.episode, args.frame, args.figure, args.labels)}")
 
 
 def _diagnose(args: argparse.Namespace) -> None:
@@ -375,11 +393,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     view = sub.add_parser("view", help="rerun views: a dataset episode, an eval rollout, a model's predictions")
     view.add_argument("kind", choices=["dataset", "rollout", "model", "crumple"], help="what the source is")
-    view.add_argument("source", help="dataset folder, eval result.json, checkpoint folder, or a crumple's seed")
+    view.add_argument("source", nargs="+",
+                      help="dataset folder, eval result.json, checkpoint folder, or a crumple's seed; "
+                           "`view model --figure` takes several checkpoints")
     view.add_argument("--episode", type=int, default=0,
                       help="the episode: a dataset's episode index, or the position in a result's episodes")
     view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
     view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
+    view.add_argument("--figure", help="for `view model`: write the reconstruction figure (a PNG, a row per "
+                                       "checkpoint) instead of a recording")
+    view.add_argument("--frame", type=int, default=1,
+                      help="for `view model --figure`: the frame shown (its one-step prediction is from the one before)")
+    view.add_argument("--labels", nargs="+", help="for `view model --figure`: row names, one per checkpoint")
     view.add_argument("--physics", nargs="+", choices=PHYSICS, default=["v1", DEFAULT_PHYSICS],
                       help="for `view crumple`: the physics presets side by side")
     view.set_defaults(func=_view)

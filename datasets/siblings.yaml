@@ -1,11 +1,11 @@
-# siblings: 1,280 sibling groups of 8 candidate actions (10,240 one-step outcomes) from root states that the
-# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (31 minutes on 2 cores at v2).
-# 1.0.0 had 1,600 groups at v1 (20 minutes); at v2 small-half takes 26-31 minutes, so 1,280 groups aim to keep
-# the two inside the 60 minutes of generation that a run's data may cost (62 minutes on 2026-12-21's slower machine).
+# siblings: 1,152 sibling groups of 8 candidate actions (9,216 one-step outcomes) from root states that the
+# paper's policy mixture reaches in 0-6 steps; for learning to rank actions (at v2, 2 cores: see docs/data.md).
+# 1.0.0 had 1,600 groups at v1 (20 minutes); 2.0.0 had 1,280 at v2 (31 minutes, 62 with small-half: over the
+# 60 minutes of generation that a run's data may cost); 2.1.0 cuts to 1,152 to fit inside them.
 name: siblings
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
-description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,280 root states.
+version: 2.1.0
+physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1, 2.x at v2
+description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,152 root states.
 seed: 7
 steps: 20
 storage: image
@@ -15,7 +15,7 @@ states: dev
 test_episodes: 16
 siblings: {candidates: 8, lead_steps: 6, noisy: 2, noise: 0.1}
 groups:
-  - episodes: 1152
+  - episodes: 1040
     start: crumpled
     policies:
       - {policy: random, fraction: 0.1}
@@ -23,7 +23,7 @@ groups:
       - {policy: [oracle, "fold-*"], fraction: 0.4}
       - {policy: [noisy-oracle, "noisy-fold-*"], fraction: 0.3}
       - {policy: mix, fraction: 0.1}
-  - episodes: 128
+  - episodes: 112
     start: flattened
     min_nc: 0.85
     policies:

@@ -7,20 +7,21 @@ from pathlib import Path
 import numpy as np
 
 from clothflat.env.config import physics_name
+from clothflat.eval.paper import PAPER_EPISODES, PAPER_TABLE2, PAPER_TIERS
 from clothflat.jsonfiles import read_json
 from clothflat.table import markdown_table as markdown_table_rows
 
 REPORT_STEPS = (5, 10, 20)
 SETBACK = 0.2  # an action that loses more NC than this undoes a good step's work (thrashing)
-# The paper's Table 2 (all tiers), NC / NI at steps 5, 10, 20 (reference section 6).
-PAPER_ROWS = {
-    "RGB2RGB (paper)": ((0.78, 0.54), (0.92, 0.87), (0.99, 1.00)),
-    "RGB2Mask (paper)": ((0.79, 0.54), (0.94, 0.81), (1.00, 0.97)),
-    "D2RGB (paper)": ((0.74, 0.36), (0.90, 0.80), (1.00, 1.01)),
-    "D2D (paper)": ((0.73, 0.42), (0.83, 0.59), (0.92, 0.78)),
-    "Oracle expert (paper)": ((0.68, 0.21), (0.82, 0.49), (0.92, 0.77)),
-    "Wrinkle (paper)": ((0.65, 0.19), (0.70, 0.31), (0.78, 0.47)),
-}
+
+
+def paper_cell(name: str, group: str, step: int) -> str:
+    """The paper's NC / NI of one Table 2 row for one group ('tier N' or 'all') at one step, or '-'."""
+    row = PAPER_TABLE2[name].get(step)
+    if row is None or group not in PAPER_TIERS:
+        return "-"
+    i = PAPER_TIERS.index(group)
+    return f"{row[0][i]:.2f} / {row[1][i]:.2f}"
 
 
 def report_steps(steps: int) -> list[int]:
@@ -81,11 +82,11 @@ def markdown_table(results: list[dict], group: str = "all", paper: bool = False)
     start = np.array([e["nc"][0] for e in _group_episodes(results[0], group)])
     still = "".join(f"{start.mean():.2f}±{start.std():.2f} / 0.00±0.00 | " for _ in steps)
     lines.append(f"| {DO_NOTHING_LABEL} | {result_physics(results[0])} | {len(start)} | {start.mean():.2f} | {still}- | - | - | - | - |")
-    if paper and group == "all":
-        for name, reported in PAPER_ROWS.items():
-            paper_at = dict(zip(REPORT_STEPS, reported))
-            vals = "".join(f"{paper_at[s][0]:.2f} / {paper_at[s][1]:.2f} | " if s in paper_at else "- | " for s in steps)
-            lines.append(f"| {name} (reported) | FleX | 57 | - | {vals}- | - | - | - | - |")
+    if paper and group in PAPER_TIERS:
+        for name in PAPER_TABLE2:
+            vals = "".join(f"{paper_cell(name, group, s)} | " for s in steps)
+            eps = PAPER_EPISODES[PAPER_TIERS.index(group)]
+            lines.append(f"| {name} (paper) (reported) | FleX | {eps} | - | {vals}- | - | - | - | - |")
     return "\n".join(lines)
 
 
@@ -102,9 +103,8 @@ def tier_table(results: list[dict], step: int, paper: bool = False) -> str:
     first = results[0]["summary"]
     rows.append((DO_NOTHING_LABEL, result_physics(results[0]), *(f"{first[g]['initial_nc']:.2f} / 0.00" for g in groups)))
     if paper and step in REPORT_STEPS:
-        for name, reported in PAPER_ROWS.items():
-            nc, ni = dict(zip(REPORT_STEPS, reported))[step]
-            rows.append((f"{name} (reported)", "FleX", *("-" for _ in groups[:-1]), f"{nc:.2f} / {ni:.2f}"))
+        rows += [(f"{name} (paper) (reported)", "FleX", *(paper_cell(name, g, step) for g in groups))
+                 for name in PAPER_TABLE2]
     return markdown_table_rows(["policy", "physics", *groups], rows)
 
 

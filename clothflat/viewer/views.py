@@ -111,8 +111,7 @@ def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str |
     policy = planet_actor(str(checkpoint), "view model").policy
     model = policy.model
     episode, record = dataset_episode(root, index)
-    images = {k: torch.from_numpy(_model_scale(k, episode[k]))[None] for k in model.inputs}
-    actions = torch.from_numpy(np.concatenate([episode["action"], np.zeros((1, 4), np.float32)]))[None]
+    images, actions = model_images(model, episode)
     with torch.no_grad():
         encoded = model.encode(images)
         post, _ = model.observe(encoded, actions, sample=False)
@@ -121,14 +120,6 @@ def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str |
         # open loop from frame 0; action-local features, if any, are read from the recorded frames
         rolled = model.transition.imagine(*first, model.action_input(actions, encoded)[:, :-1], sample=False)
         prior = model.decode(rolled)
-
-    def to_view(key, x):
-        x = x[0].permute(0, 2, 3, 1).numpy() + 0.5
-        if key == "rgb":
-            return x * 255
-        if key == "depth":
-            return TABLE_DEPTH - x * DEPTH_SCALE
-        return x
 
     truth = {k: [episode[k][t] if k != "mask" else episode[k][t][..., None].astype(np.float32)
                  for t in range(len(episode["nc"]))] for k in model.outputs}
@@ -146,6 +137,24 @@ def view_model(checkpoint: str | Path, root: str | Path, index: int, save: str |
     samples, top = policy.last_plan_trace[-1]
     log_cem(rec, samples[:, 0].numpy(), samples[top, 0].numpy(), plan, episode["rgb"].shape[1])
     rec.flush()
+
+
+def model_images(model, episode: dict) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    """A dataset episode as the world model takes it: model-scale images (1, T, C, H, W) of its inputs and
+    the actions (1, T, 4), a zero action after the last frame."""
+    images = {k: torch.from_numpy(_model_scale(k, episode[k]))[None] for k in model.inputs}
+    actions = torch.from_numpy(np.concatenate([episode["action"], np.zeros((1, 4), np.float32)]))[None]
+    return images, actions
+
+
+def to_view(key: str, x: torch.Tensor) -> np.ndarray:
+    """Decoded images (1, T, C, H, W) at model scale -> (T, H, W, C): RGB 0-255, depth in metres, mask 0-1."""
+    x = x[0].permute(0, 2, 3, 1).numpy() + 0.5
+    if key == "rgb":
+        return x * 255
+    if key == "depth":
+        return TABLE_DEPTH - x * DEPTH_SCALE
+    return x
 
 
 def _model_scale(key: str, images: np.ndarray) -> np.ndarray:

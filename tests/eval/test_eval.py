@@ -10,7 +10,8 @@ from clothflat.cli import main
 from clothflat.cluster import init_ray
 from clothflat.env import load_states
 from clothflat.eval.evaluate import evaluate, write_result
-from clothflat.eval.report import markdown_table, summarise
+from clothflat.eval.paper import PAPER_TABLE2
+from clothflat.eval.report import markdown_table, paper_cell, summarise
 from clothflat.eval.runner import select_states
 
 
@@ -294,7 +295,22 @@ def test_report_by_tier_lays_out_the_papers_table_2(oracle_result, tmp_path, cap
     assert rows[0] == f"| oracle | v2 | {expected} |" and rows[1].startswith("| x\\|y | v2 | ")
     assert rows[2].startswith("| do nothing (initial NC) | v2 | ") and rows[2].endswith(
         f"{s['all']['initial_nc']:.2f} / 0.00 |")
-    assert rows[3] == "| RGB2RGB (paper) (reported) | FleX | " + "- | " * (len(groups) - 1) + "0.78 / 0.54 |"
+    assert rows[3] == "| RGB2RGB (paper) (reported) | FleX | " + " | ".join(
+        paper_cell("RGB2RGB", g, 5) for g in groups) + " |"
+    assert rows[3].endswith(" | 0.78 / 0.54 |") and len(rows) == 3 + len(PAPER_TABLE2)
+    assert "| 1.00 / 1.10 |" in rows[3] or "tier 0" not in groups  # the paper's tier 0 of RGB2RGB at step 5
+
+
+def test_the_papers_table_2_is_transcribed_whole_and_holds_its_findings():
+    variants = ["RGB2RGB", "D2D", "RGBD2RGBD", "RGB2Mask", "RGB2Mask-fm", "D2Mask", "D2Mask-fm", "D2RGB"]
+    assert list(PAPER_TABLE2) == [*variants, "Oracle expert", "Wrinkle"]
+    for row in PAPER_TABLE2.values():
+        assert sorted(row) == [5, 10, 20] and all(len(nc) == len(ni) == 6 for nc, ni in row.values())
+    at10 = {v: PAPER_TABLE2[v][10][0][-1] for v in variants if not v.endswith("-fm")}  # the env's mask
+    assert min(at10, key=at10.get) == "D2D" and max(at10, key=at10.get) == "RGB2Mask"  # 0.83 and 0.94
+    for twin in ("RGB2Mask", "D2Mask"):  # the model's own mask is worse at step 20 (0.98 < 1.00, 0.93 < 0.99)
+        assert PAPER_TABLE2[f"{twin}-fm"][20][0][-1] < PAPER_TABLE2[twin][20][0][-1]
+    assert paper_cell("D2D", "tier 4", 20) == "0.86 / 0.80" and paper_cell("D2D", "untiered", 20) == "-"
 
 
 def test_report_paired_differences_are_per_state_with_their_standard_error(oracle_result, tmp_path, capsys):

@@ -55,17 +55,22 @@ def test_rollout_view_replays_the_recorded_actions(tmp_path):
     verify(out)
 
 
-def test_model_view_shows_reconstructions_predictions_and_cem(dataset, recipe, tmp_path):
+def tiny_model(dataset, out, **io) -> str:
+    """A planet_clothpick checkpoint trained 2 updates on the tiny dataset (rgb -> rgb + mask by default)."""
     from clothflat.training.flags import parse_train_flags
     from clothflat.training.train import train
 
     tiny = {"cnn_depth": 8, "embedding": 256, "deter": 32, "stoch": 8, "hidden": 32, "sequence_length": 4,
-            "population": 200, "iterations": 3, "outputs": "rgb+mask"}
-    train(parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=2",
-                             "--batch_size=2", "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in tiny.items())]),
+            "population": 200, "iterations": 3, "outputs": "rgb+mask", **io}
+    train(parse_train_flags([f"--dataset.root={dataset}", f"--output_dir={out}", "--steps=2", "--batch_size=2",
+                             "--policy.device=cpu", *(f"--policy.{k}={v}" for k, v in tiny.items())]),
           progress=False)
+    return str(out / "checkpoints" / "last")
+
+
+def test_model_view_shows_reconstructions_predictions_and_cem(dataset, recipe, tmp_path):
     out = tmp_path / "model.rrd"
-    ckpt = tmp_path / "run" / "checkpoints" / "last"
+    ckpt = tiny_model(dataset, tmp_path / "run")
     assert main(["view", "model", str(ckpt), "--dataset", str(dataset), "--episode", "0", "--save", str(out)]) == 0
     rows = entity_rows(out)
     frames = recipe.steps + 1
@@ -74,6 +79,36 @@ def test_model_view_shows_reconstructions_predictions_and_cem(dataset, recipe, t
         assert rows[f"/model/{key}/prior"] == frames - 1  # open-loop predictions from the first state
     assert rows["/images/rgb/cem/candidates"] == 1 and rows["/images/rgb/cem/elites"] == 1
     verify(out)
+
+
+def test_reconstruction_figure_has_a_row_per_model_and_predicts_before_it_sees(dataset, tmp_path, capsys):
+    from PIL import Image
+
+    from clothflat.viewer.figures import model_frames
+    from clothflat.viewer.views import dataset_episode
+
+    rgb = tiny_model(dataset, tmp_path / "rgb")
+    depth = tiny_model(dataset, tmp_path / "depth", inputs="depth", outputs="depth")
+    out = tmp_path / "figure.png"
+    assert main(["view", "model", rgb, depth, "--dataset", str(dataset), "--frame", "2", "--figure", str(out),
+                 "--labels", "rgb2rgb+mask", "d2d"]) == 0
+    width, height = Image.open(out).size
+    assert width > height > 300  # two rows of panels, wider than tall (7 panels in the rgb row)
+    episode, _ = dataset_episode(dataset, 0)
+    seen = model_frames(rgb, episode, 2)
+    assert set(seen) == {"input", "rgb", "mask"} and seen["rgb"]["prior"].shape == (64, 64, 3)
+    assert model_frames(depth, episode, 2)["depth"]["posterior"].shape == (64, 64)
+    episode["rgb"] = episode["rgb"].copy()
+    episode["rgb"][2] = 255 - episode["rgb"][2]  # frame 2 changed: its posterior moves, its prediction cannot
+    changed = model_frames(rgb, episode, 2)
+    assert abs(changed["rgb"]["posterior"] - seen["rgb"]["posterior"]).max() > 0  # 2 updates: it barely listens
+    assert abs(changed["rgb"]["prior"] - seen["rgb"]["prior"]).max() == 0
+    assert main(["view", "model", rgb, "--dataset", str(dataset), "--frame", "0", "--figure", str(out)]) == 2
+    assert "--frame 0: a one-step prediction needs 1 <= frame" in capsys.readouterr().err
+    assert main(["view", "model", rgb, "--dataset", str(dataset), "--figure", str(tmp_path / "f.jpg")]) == 2
+    assert "ends in .png" in capsys.readouterr().err
+    assert main(["view", "dataset", str(dataset), str(dataset), "--save", str(tmp_path / "d.rrd")]) == 2
+    assert "view dataset takes one source, not 2" in capsys.readouterr().err
 
 
 def logged(path, entity: str, component: str):
