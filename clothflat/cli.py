@@ -219,6 +219,8 @@ def _report(args: argparse.Namespace) -> None:
 def _view(args: argparse.Namespace) -> None:
     from clothflat.viewer import views
 
+    if args.kind == "model" and not args.dataset:
+        raise ValueError("view model needs --dataset DIR")
     if args.kind == "model" and args.figure:
         _model_figure(args)
         return
@@ -243,8 +245,6 @@ def _view(args: argparse.Namespace) -> None:
     elif args.kind == "rollout":
         views.view_rollout(args.source, args.episode, args.save)
     else:
-        if not args.dataset:
-            raise ValueError("view model needs --dataset DIR")
         views.view_model(args.source, args.dataset, args.episode, args.save)
     print(f"wrote {args.save}" if args.save else "sent to the rerun viewer")
 
@@ -254,8 +254,6 @@ def _model_figure(args: argparse.Namespace) -> None:
 
     if Path(args.figure).suffix != ".png":
         raise ValueError(f"--figure {args.figure}: the figure's name ends in .png")
-    if not args.dataset:
-        raise ValueError("view model needs --dataset DIR")
     out_file(args.figure, "--figure")
     print(f"wrote {reconstruction_figure(args.source, args.dataset, args.episode, args.frame, args.figure, args.labels)}")
 
