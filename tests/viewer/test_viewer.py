@@ -174,6 +174,9 @@ def test_view_refuses_bad_sources_and_outputs_before_any_work(dataset, tmp_path,
     assert "not_result.json is not a result of `clothflat eval`" in capsys.readouterr().err
     assert main(["view", "model", "oracle", "--dataset", str(dataset), "--save", str(tmp_path / "m.rrd")]) == 2
     assert "'oracle' is not a planet_clothpick checkpoint: view model reads its world model" in capsys.readouterr().err
+    for figure in ([], ["--figure", str(tmp_path / "f.png")]):  # the recording and the figure both need one
+        assert main(["view", "model", "oracle", *figure]) == 2
+        assert "view model needs --dataset DIR" in capsys.readouterr().err
     nested = tmp_path / "new" / "folder" / "ep.rrd"  # a missing folder is made
     assert main(["view", "dataset", str(dataset), "--save", str(nested)]) == 0 and nested.stat().st_size > 0
 
