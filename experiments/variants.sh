@@ -8,8 +8,8 @@
 # STEPS (8280: the updates the learning bar's 60 minutes gave RGB2Mask on an undisturbed core), EPISODES
 # (states per bank, default all 100).
 # A run is trained into $OUT/runs/<variant>-s<seed> and a row evaluated into $OUT/<bank>/<row>/result.json;
-# each is skipped when it exists, so a rerun continues where an earlier one stopped, and a run made
-# elsewhere joins the table when linked there (ln -s ../../v3train/d2d-s0 outputs/variants/runs/d2d-s0).
+# each is skipped when it exists (a run cut short is resumed), so a rerun continues where an earlier one
+# stopped; a run made elsewhere joins the table when linked there (ln -s ../../v3train/d2d-s0 outputs/variants/runs/d2d-s0).
 set -euo pipefail
 out="${OUT:-outputs/variants}"; data="${DATA:-datasets/generated/small-half-v2}"
 siblings="${SIBLINGS:-datasets/generated/siblings-v2.1}"; steps="${STEPS:-8280}"
@@ -27,10 +27,14 @@ name() { local v="${1%%:*}" s="${1#*:}"; [ "$s" = "$1" ] && s=0; echo "$v-s$s"; 
 for run in "${runs[@]}"; do
   dir="$out/runs/$(name "$run")" variant="${run%%:*}" seed="${run#*:}"; [ "$seed" = "$run" ] && seed=0
   [ -f "policies/$variant-cpu.json" ] || { echo "no preset policies/$variant-cpu.json for '$run'" >&2; exit 2; }
-  [ -e "$dir/checkpoints/last" ] && continue
+  resume=()
+  if [ -e "$dir/checkpoints/last" ]; then  # done, or interrupted: then it continues, bit-identically
+    [ "$((10#$(basename "$(readlink -f "$dir/checkpoints/last")")))" -ge "$steps" ] && continue
+    resume=(--resume=true)
+  fi
   while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
   clothflat train --config_path="policies/$variant-cpu.json" --dataset.root="$data" --siblings_root="$siblings" \
-    --output_dir="$dir" --seed="$seed" --steps="$steps" --time_budget_s=0 > "$dir.train.log" 2>&1 &
+    --output_dir="$dir" --seed="$seed" --steps="$steps" --time_budget_s=0 "${resume[@]}" >> "$dir.train.log" 2>&1 &
 done
 wait
 
