@@ -23,16 +23,19 @@ cache_datasets "$data" "$siblings"
 mkdir -p "$out/runs"
 [ -f "$heldout" ] || clothflat states build --physics v2 --seed 2027 --count 500 --eval-count 100 --out "$heldout"
 
-name() { local v="${1%%:*}" s="${1#*:}"; [ "$s" = "$1" ] && s=0; echo "$v-s$s"; }
+parse_run() {  # VARIANT[:SEED] -> variant, seed and the run's name VARIANT-sSEED
+  variant="${1%%:*}"; seed=0; [[ "$1" == *:* ]] && seed="${1#*:}"; name="$variant-s$seed"
+}
+slot() { while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done; }  # at most two jobs at a time
 for run in "${runs[@]}"; do
-  dir="$out/runs/$(name "$run")" variant="${run%%:*}" seed="${run#*:}"; [ "$seed" = "$run" ] && seed=0
+  parse_run "$run"; dir="$out/runs/$name"
   [ -f "policies/$variant-cpu.json" ] || { echo "no preset policies/$variant-cpu.json for '$run'" >&2; exit 2; }
   resume=()
   if [ -e "$dir/checkpoints/last" ]; then  # done, or interrupted: then it continues, bit-identically
     [ "$((10#$(basename "$(readlink -f "$dir/checkpoints/last")")))" -ge "$steps" ] && continue
     resume=(--resume=true)
   fi
-  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
+  slot
   clothflat train --config_path="policies/$variant-cpu.json" --dataset.root="$data" --siblings_root="$siblings" \
     --output_dir="$dir" --seed="$seed" --steps="$steps" --time_budget_s=0 "${resume[@]}" >> "$dir.train.log" 2>&1 &
 done
@@ -52,11 +55,11 @@ label() {  # the paper's name of a variant: rgb2mask -> RGB2Mask, d2d -> D2D
 }
 for bank in v2-eval v2-heldout; do
   for run in "${runs[@]}"; do
-    row="$(name "$run")" variant="${run%%:*}"; row="${row%-s0}"; ckpt="$out/runs/$(name "$run")/checkpoints/last"
-    while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+    parse_run "$run"; row="${name%-s0}"; ckpt="$out/runs/$name/checkpoints/last"
+    slot
     evaluate "$bank" "$row" "$(label "$variant")${row#"$variant"}" "$ckpt" &
     if [[ "$variant" == *2mask ]]; then
-      while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+      slot
       evaluate "$bank" "$row-fm" "$(label "$variant")-fm${row#"$variant"}" "$ckpt" mask_source=model &
     fi
   done
