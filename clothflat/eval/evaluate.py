@@ -28,6 +28,14 @@ def check_device(device: str) -> None:
         raise ValueError(f"device={device!r}: torch finds no CUDA device on this machine")
 
 
+def machine() -> dict:
+    """The CPU instruction set torch computes with, and torch's version: a learned policy's arithmetic, and
+    so its choices, differ a little between instruction sets (AVX2, AVX-512), not between runs on one."""
+    import torch
+
+    return {"cpu": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__}
+
+
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,
              workers: int = 1, backend: str = "local", ray_address: str | None = None, device: str = "cpu",
              label: str | None = None, overrides: dict | None = None, physics: str = DEFAULT_PHYSICS) -> dict:
@@ -64,7 +72,8 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
         "label": label or Path(policy).name,
         "policy": policy,
         "config": {"states": states, "episodes": len(indices), "steps": steps, "seed": seed, "overrides": overrides,
-                   "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__, "physics": physics},
+                   "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__, "physics": physics,
+                   "machine": machine()},
         "transition_parameters": getattr(actor, "parameters", None),
         "summary": summarise(episodes_out),
         "episodes": episodes_out,

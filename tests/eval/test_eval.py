@@ -5,6 +5,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from clothflat.cli import main
 from clothflat.cluster import init_ray
@@ -34,7 +35,8 @@ def test_result_is_well_formed_per_tier(oracle_result, tmp_path):
     table = paths["markdown"].read_text()
     assert "### tier 3" in table and "NC / NI @5" in table and paths["plot"].stat().st_size > 5000
     assert summary["all"]["nc@5"][0] > summary["all"]["initial_nc"] + 0.1  # the oracle flattens
-    assert json.loads(paths["json"].read_text())["config"]["steps"] == 5
+    saved = json.loads(paths["json"].read_text())["config"]
+    assert saved["steps"] == 5 and saved["machine"]["cpu"] == torch.backends.cpu.get_cpu_capability() != ""
 
 
 @pytest.mark.xdist_group("ray")  # Ray clusters start one at a time (tests run in two workers)

@@ -1,0 +1,39 @@
+"""The per-state results kept in docs/variants-results: each a whole `clothflat eval` result of 100 states
+at v2 and 20 steps, and every row of a bank on the same states in the same order (what pairing needs)."""
+
+from pathlib import Path
+
+import pytest
+
+from clothflat.env import load_states
+from clothflat.eval.report import load_results
+
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "variants-results"
+BANKS = {"v2-eval": load_states("eval", "v2").meta["hash"], "v2-heldout": "c840042938b7"}
+FILES = sorted(RESULTS.glob("*/*.json"))
+
+
+def test_results_are_kept_only_for_the_two_banks():
+    assert FILES, "no results in docs/variants-results"
+    assert {f.parent.name for f in FILES} <= set(BANKS)
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_result_is_a_whole_run_on_its_bank(path):
+    (result,) = load_results([path])
+    config = result["config"]
+    assert (config["episodes"], config["steps"], config["physics"]) == (100, 20, "v2")
+    assert config["bank_hash"].startswith(BANKS[path.parent.name])
+    assert (config["states"] == "eval") == (path.parent.name == "v2-eval")
+    assert path.stem.endswith("-fm") == (config["overrides"].get("mask_source") == "model")
+    assert [result["summary"][f"tier {t}"]["episodes"] for t in range(5)] == [20] * 5
+    for episode in result["episodes"]:
+        assert len(episode["nc"]) == 21 and all(0 <= nc <= 1.05 for nc in episode["nc"])
+
+
+@pytest.mark.parametrize("bank", sorted(BANKS))
+def test_rows_of_a_bank_share_their_states(bank):
+    results = load_results(sorted((RESULTS / bank).glob("*.json")))
+    orders = {tuple(e["bank_index"] for e in r["episodes"]) for r in results}
+    starts = {tuple(e["nc"][0] for e in r["episodes"]) for r in results}
+    assert len(orders) == 1 and len(starts) == 1
