@@ -25,8 +25,11 @@ source "$(dirname "$0")/datasets.sh"
 mkdir -p "$out/runs"
 [ -f "$heldout" ] || clothflat states build --physics v2 --seed 2027 --count 500 --eval-count 100 --out "$heldout"
 
-parse_run() {  # VARIANT[:SEED] -> variant, seed, the run's name VARIANT-sSEED and its rows (-fm: mask variants)
+parse_run() {  # VARIANT[:SEED] -> variant, seed, the run's name VARIANT-sSEED, its rows (-fm: mask variants)
+  # and checkpoint; RGB2Mask's seed 0 is the shipped model (pretrained:cpu-small is that run, at 8,280 updates)
   variant="${1%%:*}"; seed=0; [[ "$1" == *:* ]] && seed="${1#*:}"; name="$variant-s$seed"; row="${name%-s0}"
+  ckpt="$out/runs/$name/checkpoints/last"; shipped=""
+  if [ "$name" = rgb2mask-s0 ]; then ckpt=pretrained:cpu-small shipped=" (cpu-small)"; fi
   rows=("$row")
   if [[ "$variant" == *2mask ]]; then rows+=("$row-fm"); fi
 }
@@ -40,7 +43,7 @@ for run in "${runs[@]}"; do
   parse_run "$run"; dir="$out/runs/$name"
   [ -f "policies/$variant-cpu.json" ] || { echo "no preset policies/$variant-cpu.json for '$run'" >&2; exit 2; }
   evaluated && continue
-  [ "$name" = rgb2mask-s0 ] && continue  # the shipped model (pretrained:cpu-small) is this run, at 8,280 updates
+  [ -n "$shipped" ] && continue
   [ -e "$dir/checkpoints/last" ] && [ "$((10#$(basename "$(readlink -f "$dir/checkpoints/last")")))" -ge "$steps" ] \
     && continue
   train+=("$run")
@@ -78,8 +81,7 @@ label() {  # the paper's name of a variant: rgb2mask -> RGB2Mask, d2d -> D2D
 }
 for bank in v2-eval v2-heldout; do  # both banks' rows two at a time, then the experts'
   for run in "${runs[@]}"; do
-    parse_run "$run"; ckpt="$out/runs/$name/checkpoints/last"; shipped=""
-    [ "$name" = rgb2mask-s0 ] && ckpt=pretrained:cpu-small shipped=" (cpu-small)"
+    parse_run "$run"
     slot
     evaluate "$bank" "$row" "$(label "$variant")$shipped${row#"$variant"}" "$ckpt" &
     if [ "${#rows[@]}" -gt 1 ]; then
