@@ -36,6 +36,7 @@ from clothflat.env import ClothFlattenEnv
 from clothflat.planning import CEMConfig, on_mask
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.table import print_table
+from revisions import worktree
 
 
 # planner rows: the baseline, ours, and ours with each lever of the learning bar (config overrides)
@@ -117,18 +118,6 @@ def record_episodes(model: Path, states: int, steps: int) -> list[list[dict]]:
             obs, _, _, _, info = env.step(np.asarray(action, dtype=np.float64))
     env.close()
     return episodes
-
-
-def worktree(revision: str) -> Path:
-    """A checkout of `revision` under /tmp (made once, kept for later runs)."""
-    root = Path(__file__).resolve().parents[1]
-    sha = subprocess.run(["git", "rev-parse", revision], cwd=root, check=True, capture_output=True,
-                         text=True).stdout.strip()
-    path = Path(tempfile.gettempdir()) / f"clothflat-{sha[:12]}"
-    if not path.exists():
-        subprocess.run(["git", "worktree", "add", "--detach", str(path), sha], cwd=root, check=True,
-                       capture_output=True)
-    return path
 
 
 def shipped(args) -> None:

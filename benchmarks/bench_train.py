@@ -3,6 +3,14 @@ cpu-small preset, fp32 and bf16 autocast, and the loader's time against the mode
 dataset (decoded cache with a background thread vs stock LeRobotDataset per item, same batches).
 
     python benchmarks/bench_train.py --dataset DIR [--updates 3]
+
+With --before REV, instead: the model's update of each variant preset (policies/<variant>-cpu.json: batch
+16 x 11 and 32 sibling groups of 8, random images) before (the code of git revision REV, checked out in a
+worktree under /tmp) and after (this tree), each in its own process and taking turns, so that a shared
+machine slows them alike; the time is the process's CPU time per update (on one thread: the update's time on
+a core of its own):
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_train.py --before HEAD~1 [--variants rgb2mask rgb2rgb d2d]
 """
 
 from __future__ import annotations
@@ -10,6 +18,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -21,6 +32,7 @@ from clothflat.data.lerobot_io import FPS, IMAGE_FEATURE
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
 from clothflat.table import print_table
 from clothflat.training.train import make_policy
+from revisions import worktree
 
 PRESETS = {
     "paper (50 x 50)": ({}, 50, 50),
@@ -49,10 +61,68 @@ def time_updates(policy, batch, updates: int, amp: bool) -> float:
     return (time.perf_counter() - t0) / updates
 
 
+# times the model's update of one variant preset on random batches, in its own process against either tree,
+# so it uses only what both have; prints the CPU seconds of each update
+UPDATE_TIMER = r"""
+import json, sys, time, torch
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
+from clothflat.training.train import make_policy
+preset, updates = sys.argv[1], int(sys.argv[2])
+torch.set_num_threads(int(sys.argv[3]))
+torch.manual_seed(0)
+policy = make_policy(PlaNetClothPickConfig(**json.load(open(preset))["policy"]), "cpu").train()
+B, T, G, K = 16, 11, 32, 8
+def images(*shape):
+    return {"observation.images.rgb": torch.rand(*shape, 3, 64, 64), "observation.images.depth": torch.rand(*shape, 1, 64, 64),
+            "observation.images.mask": (torch.rand(*shape, 1, 64, 64) > 0.5).float()}
+batch = {**images(B, T), "action": torch.rand(B, T, 4) * 2 - 1, "next.reward": torch.rand(B, T),
+         "observation.nc": torch.rand(B, T), **{"siblings." + k: v for k, v in images(G, 1).items()},
+         "siblings.action": torch.rand(G, K, 4) * 2 - 1, "siblings.observation.nc": torch.rand(G, K),
+         "siblings.next.mispick": torch.zeros(G, K, dtype=torch.bool), "siblings.root_nc": torch.rand(G)}
+optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)
+seconds = []
+for i in range(updates + 1):
+    t0 = time.process_time()
+    loss, _ = policy.forward(batch)
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    seconds.append(time.process_time() - t0)
+print(json.dumps(seconds[1:]))
+"""
+
+
+def before_after(args) -> None:
+    """The model's update of each variant preset, before (revision args.before) and after (this tree)."""
+    here = Path(__file__).resolve().parents[1]
+    trees = {f"before ({args.before})": worktree(args.before), "after (this tree)": here}
+    threads = os.environ.get("OMP_NUM_THREADS", "1")
+    seconds = {(variant, tree): [] for variant in args.variants for tree in trees}
+    for _ in range(args.repeats):
+        for variant, tree in seconds:
+            preset = here / "policies" / f"{variant}-cpu.json"
+            out = subprocess.run([sys.executable, "-c", UPDATE_TIMER, str(preset), str(args.updates), threads],
+                                 cwd=trees[tree], env={**os.environ, "PYTHONPATH": str(trees[tree])}, check=True,
+                                 capture_output=True, text=True).stdout
+            seconds[variant, tree] += json.loads(out.strip().splitlines()[-1])
+    print(f"model update of the variant presets (batch 16 x 11, 32 sibling groups of 8, random images), "
+          f"{args.updates} updates x {args.repeats} turns per row, {threads} thread(s), CPU time per update")
+    rows = []
+    for variant, tree in seconds:
+        median = float(np.median(seconds[variant, tree]))
+        before = float(np.median(seconds[variant, next(iter(trees))]))
+        rows.append((variant, tree, f"{median * 1000:.0f}", f"{1 / median:.2f}", f"{before / median:.2f}x"))
+    print_table(["variant", "code", "median ms / update", "updates / s", "speed-up vs before"], rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--dataset", required=True)
+    parser.add_argument("--dataset", help="a generated dataset (the loader's rows); not needed with --before")
     parser.add_argument("--updates", type=int, default=3, help="timed updates per row (after one warm-up)")
+    parser.add_argument("--before", help="a git revision: time the variant presets' update before and after instead")
+    parser.add_argument("--variants", nargs="+", default=["rgb2mask", "rgb2rgb", "d2d"],
+                        help="the presets policies/<variant>-cpu.json timed with --before")
+    parser.add_argument("--repeats", type=int, default=3, help="turns of before and after (--before)")
     parser.add_argument("--sizes", nargs="+", choices=list(PRESETS), default=list(PRESETS),
                         help="model sizes to time (default: both)")
     parser.add_argument("--precision", nargs="+", choices=("fp32", "bf16"), default=["fp32", "bf16"],
@@ -60,6 +130,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.updates < 1:
         parser.error(f"--updates {args.updates}: at least 1")
+    if args.before:
+        return before_after(args)
+    if args.dataset is None:
+        parser.error("--dataset is required (unless --before)")
     rows = []
     for name in args.sizes:
         fields, batch, length = PRESETS[name]
