@@ -29,11 +29,16 @@ def check_device(device: str) -> None:
 
 
 def machine() -> dict:
-    """The CPU instruction set torch computes with, and torch's version: a learned policy's arithmetic, and
-    so its choices, differ a little between instruction sets (AVX2, AVX-512), not between runs on one."""
+    """The CPU instruction set torch computes with, the CPU's model name (Linux; "" elsewhere) and torch's
+    version: a learned policy's arithmetic, and so its choices, differ a little between instruction sets
+    (AVX2, AVX-512), not between runs on one."""
     import torch
 
-    return {"cpu": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__}
+    cpuinfo = Path("/proc/cpuinfo")
+    names = [line.split(":", 1)[1].strip() for line in (cpuinfo.read_text().splitlines() if cpuinfo.exists() else [])
+             if line.startswith("model name")]
+    return {"cpu": torch.backends.cpu.get_cpu_capability(), "cpu_model": names[0] if names else "",
+            "torch": torch.__version__}
 
 
 def evaluate(policy: str, states: str = "eval", episodes: int | None = None, steps: int = 20, seed: int = 0,

@@ -2,6 +2,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -37,6 +38,9 @@ def test_result_is_well_formed_per_tier(oracle_result, tmp_path):
     assert summary["all"]["nc@5"][0] > summary["all"]["initial_nc"] + 0.1  # the oracle flattens
     saved = json.loads(paths["json"].read_text())["config"]
     assert saved["steps"] == 5 and saved["machine"]["cpu"] == torch.backends.cpu.get_cpu_capability() != ""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():  # the model name as the kernel gives it, e.g. "AMD EPYC"
+        assert f"model name\t: {saved['machine']['cpu_model']}" in cpuinfo.read_text()
 
 
 @pytest.mark.xdist_group("ray")  # Ray clusters start one at a time (tests run in two workers)
