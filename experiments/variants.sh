@@ -79,9 +79,9 @@ evaluate() {  # bank row label checkpoint [planner overrides]
 label() {  # the paper's name of a variant: rgb2mask -> RGB2Mask, d2d -> D2D
   sed -e 's/rgbd/RGBD/g; s/rgb/RGB/g; s/mask/Mask/g; s/^d/D/; s/2d$/2D/' <<< "$1"
 }
-for bank in v2-eval v2-heldout; do  # both banks' rows two at a time, then the experts'
-  for run in "${runs[@]}"; do
-    parse_run "$run"
+for run in "${runs[@]}"; do  # each run's rows on both banks, two at a time, then the experts': a session cut
+  parse_run "$run"            # short keeps whole runs (a checkpoint does not outlive its checkout)
+  for bank in v2-eval v2-heldout; do
     slot
     evaluate "$bank" "$row" "$(label "$variant")$shipped${row#"$variant"}" "$ckpt" &
     if [ "${#rows[@]}" -gt 1 ]; then
