@@ -6,7 +6,8 @@ dataset (decoded cache with a background thread vs stock LeRobotDataset per item
 
 With --before REV, instead: the model's update of each variant preset (policies/<variant>-cpu.json: batch
 16 x 11 and 32 sibling groups of 8, random images) before (the code of git revision REV, checked out in a
-worktree under /tmp) and after (this tree), each in its own process and taking turns, so that a shared
+worktree under /tmp) and after (this tree), each in its own process (benchmarks/update_timer.py with that
+tree's code) and taking turns, so that a shared
 machine slows them alike; the time is the process's CPU time per update (on one thread: the update's time on
 a core of its own):
 
@@ -16,7 +17,6 @@ a core of its own):
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import subprocess
@@ -33,63 +33,13 @@ from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
 from clothflat.table import print_table
 from clothflat.training.train import make_policy
 from revisions import worktree
+from update_timer import random_batch, time_updates
 
+TIMER = Path(__file__).with_name("update_timer.py")  # run against either tree's clothflat
 PRESETS = {
     "paper (50 x 50)": ({}, 50, 50),
     "cpu-small": (json.loads(Path("policies/cpu-small.json").read_text())["policy"], 16, 11),
 }
-
-
-def random_batch(batch: int, length: int) -> dict:
-    return {IMAGE_FEATURE["rgb"]: torch.rand(batch, length, 3, 64, 64), "action": torch.rand(batch, length, 4) * 2 - 1,
-            "next.reward": torch.rand(batch, length), "observation.nc": torch.rand(batch, length),
-            IMAGE_FEATURE["mask"]: (torch.rand(batch, length, 1, 64, 64) > 0.5).float()}
-
-
-def time_updates(policy, batch, updates: int, amp: bool) -> float:
-    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)
-    ctx = torch.autocast("cpu", dtype=torch.bfloat16) if amp else contextlib.nullcontext()
-    policy.train()
-    for i in range(updates + 1):
-        if i == 1:
-            t0 = time.perf_counter()
-        with ctx:
-            loss, _ = policy.forward(batch)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    return (time.perf_counter() - t0) / updates
-
-
-# times the model's update of one variant preset on random batches, in its own process against either tree,
-# so it uses only what both have; prints the CPU seconds of each update
-UPDATE_TIMER = r"""
-import json, sys, time, torch
-from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
-from clothflat.training.train import make_policy
-preset, updates = sys.argv[1], int(sys.argv[2])
-torch.set_num_threads(int(sys.argv[3]))
-torch.manual_seed(0)
-policy = make_policy(PlaNetClothPickConfig(**json.load(open(preset))["policy"]), "cpu").train()
-B, T, G, K = 16, 11, 32, 8
-def images(*shape):
-    return {"observation.images.rgb": torch.rand(*shape, 3, 64, 64), "observation.images.depth": torch.rand(*shape, 1, 64, 64),
-            "observation.images.mask": (torch.rand(*shape, 1, 64, 64) > 0.5).float()}
-batch = {**images(B, T), "action": torch.rand(B, T, 4) * 2 - 1, "next.reward": torch.rand(B, T),
-         "observation.nc": torch.rand(B, T), **{"siblings." + k: v for k, v in images(G, 1).items()},
-         "siblings.action": torch.rand(G, K, 4) * 2 - 1, "siblings.observation.nc": torch.rand(G, K),
-         "siblings.next.mispick": torch.zeros(G, K, dtype=torch.bool), "siblings.root_nc": torch.rand(G)}
-optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)
-seconds = []
-for i in range(updates + 1):
-    t0 = time.process_time()
-    loss, _ = policy.forward(batch)
-    optimizer.zero_grad()
-    loss.backward()
-    optimizer.step()
-    seconds.append(time.process_time() - t0)
-print(json.dumps(seconds[1:]))
-"""
 
 
 def before_after(args) -> None:
@@ -101,7 +51,7 @@ def before_after(args) -> None:
     for _ in range(args.repeats):
         for variant, tree in seconds:
             preset = here / "policies" / f"{variant}-cpu.json"
-            out = subprocess.run([sys.executable, "-c", UPDATE_TIMER, str(preset), str(args.updates), threads],
+            out = subprocess.run([sys.executable, str(TIMER), str(preset), str(args.updates), threads],
                                  cwd=trees[tree], env={**os.environ, "PYTHONPATH": str(trees[tree])}, check=True,
                                  capture_output=True, text=True).stdout
             seconds[variant, tree] += json.loads(out.strip().splitlines()[-1])
@@ -139,7 +89,7 @@ def main() -> None:
         fields, batch, length = PRESETS[name]
         for amp in [precision == "bf16" for precision in args.precision]:
             policy = make_policy(PlaNetClothPickConfig(**{**fields, "use_amp": amp, "sequence_length": length}), "cpu")
-            s = time_updates(policy, random_batch(batch, length), args.updates, amp)
+            s = float(np.mean(time_updates(policy, random_batch(batch, length), args.updates, amp)))
             rows.append((name, "bf16" if amp else "fp32", f"{1 / s:.3f} updates/s ({s:.2f} s each)"))
     fields, batch, length = PRESETS["cpu-small"]
     root = Path(args.dataset)
@@ -161,7 +111,7 @@ def main() -> None:
     naive = time.perf_counter() - t0
     policy = make_policy(PlaNetClothPickConfig(**{**fields, "sequence_length": length}), "cpu")
     amp = "bf16" in args.precision
-    model = time_updates(policy, cache_batch(cache, batch, length, rng, keys), args.updates, amp)
+    model = float(np.mean(time_updates(policy, cache_batch(cache, batch, length, rng, keys), args.updates, amp)))
     rows.append(("loader, cpu-small batch", "decoded cache", f"{ours * 1000:.1f} ms per batch"))
     rows.append(("loader, cpu-small batch", "stock LeRobotDataset per item", f"{naive * 1000:.0f} ms per batch"))
     rows.append(("model, cpu-small batch", f"{'bf16' if amp else 'fp32'} update", f"{model * 1000:.0f} ms per update"))
