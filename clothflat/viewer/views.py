@@ -159,7 +159,7 @@ def to_view(key: str, x: torch.Tensor) -> np.ndarray:
 
 def _model_scale(key: str, images: np.ndarray) -> np.ndarray:
     """Episode images (T, H, W, C) to the model's input scale (T, C, H, W)."""
-    x = torch.from_numpy(np.asarray(images, dtype=np.float32))
+    x = torch.from_numpy(np.array(images, dtype=np.float32))
     x = x.permute(0, 3, 1, 2) if x.ndim == 4 else x[:, None]
     if key == "rgb":
         x = x / 255.0
