@@ -7,9 +7,8 @@ dataset (decoded cache with a background thread vs stock LeRobotDataset per item
 With --before REV, instead: the model's update of each variant preset (policies/<variant>-cpu.json: batch
 16 x 11 and 32 sibling groups of 8, random images) before (the code of git revision REV, checked out in a
 worktree under /tmp) and after (this tree), each in its own process (benchmarks/update_timer.py with that
-tree's code) and taking turns, so that a shared
-machine slows them alike; the time is the process's CPU time per update (on one thread: the update's time on
-a core of its own):
+tree's code) and taking turns, so that a shared machine slows them alike; the time is the process's CPU
+time per update (on one thread: the update's time on a core of its own):
 
     OMP_NUM_THREADS=1 python benchmarks/bench_train.py --before HEAD~1 [--variants rgb2mask rgb2rgb d2d]
 """

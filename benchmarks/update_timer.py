@@ -18,8 +18,6 @@ import torch
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
 from clothflat.training.train import make_policy
 
-IMAGE_KEYS = ("rgb", "depth", "mask")
-
 
 def random_images(*shape: int, prefix: str = "observation.images.") -> dict:
     """Random rgb, depth and mask images of leading shape `shape` under the dataset's keys."""
