@@ -9,9 +9,11 @@ conditioning lever (action-local features, Fourier features), the stop rule and 
 With --shipped NAME, instead: seconds per action of a shipped model at its own acting settings, before
 (the code of git revision --before, checked out in a worktree under /tmp) and after (this tree) in one run,
 fp32 and bf16, on the observations of a few eval-bank episodes at the v1 physics (the shipped models' own),
-each variant in its own process and the variants taking turns, so that a shared machine slows them alike:
+each variant in its own process and the variants taking turns, so that a shared machine slows them alike;
+each --acting adds this tree with those planner overrides (other acting settings, so another planner):
 
-    OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/bench_planner.py --shipped cpu-small --before 5439810~1
+    OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/bench_planner.py --shipped cpu-small --before 5439810~1 \
+        --acting "view_screen=50 population=250"
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 
 import torch
 
+from clothflat.cli import key_values
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothFlattenEnv
 from clothflat.planning import CEMConfig, on_mask
@@ -96,14 +99,14 @@ print(json.dumps(seconds))
 """
 
 
-def record_episodes(model: Path, states: int, steps: int) -> list[list[dict]]:
-    """The observations of the first `states` eval-bank states (spread over the tiers) at the v1 physics,
-    the model acting for up to `steps` steps (to its stop)."""
+def record_episodes(model: Path, states: int, steps: int, bank: str = "eval", physics: str = "v1") -> list[list[dict]]:
+    """The observations of the first `states` states of `bank` (spread over the tiers; a split name is the
+    packaged bank of `physics`) at `physics`, the model acting for up to `steps` steps (to its stop)."""
     from clothflat.env import ClothConfig, load_states
     from clothflat.eval.runner import CheckpointActor, select_states
 
-    bank = load_states("eval", physics="v1")
-    env = ClothFlattenEnv(ClothConfig.for_physics("v1"))
+    bank = load_states(bank, physics=physics)
+    env = ClothFlattenEnv(ClothConfig.for_physics(physics))
     actor = CheckpointActor(model)
     episodes = []
     for index in select_states(bank, states):
@@ -127,26 +130,28 @@ def shipped(args) -> None:
     model = resolve_pretrained(f"pretrained:{args.shipped}")
     episodes = record_episodes(model, args.states, args.steps)
     trees = {f"before ({args.before})": worktree(args.before), "after (this tree)": Path(__file__).resolve().parents[1]}
-    variants = [(tree, dtype) for tree in trees for dtype in ("fp32", "bf16")]
+    after = list(trees)[1]
+    variants = [(tree, f"planner_dtype={dtype}") for tree in trees for dtype in ("fp32", "bf16")]
+    variants += [(after, words) for words in args.acting]
     seconds = {v: [] for v in variants}
     threads = os.environ.get("OMP_NUM_THREADS", "1")
     with tempfile.NamedTemporaryFile(suffix=".pkl") as file:
         pickle.dump(episodes, file)
         file.flush()
         for _ in range(args.repeats):
-            for tree, dtype in variants:
+            for tree, words in variants:
                 env = {**os.environ, "PYTHONPATH": str(trees[tree])}
                 out = subprocess.run([sys.executable, "-c", TIMER, str(model), file.name,
-                                      json.dumps({"planner_dtype": dtype}), threads, args.device],
+                                      json.dumps(key_values(words.split())), threads, args.device],
                                      cwd=trees[tree], env=env, check=True, capture_output=True, text=True).stdout
-                seconds[tree, dtype] += json.loads(out.strip().splitlines()[-1])
-    before = float(np.median(seconds[next(iter(trees)), "fp32"]))
-    print(f"pretrained:{args.shipped} at its acting settings, {sum(map(len, episodes))} observations of "
-          f"{len(episodes)} eval episodes (v1 physics) x {args.repeats} turns, device {args.device}, "
+                seconds[tree, words] += json.loads(out.strip().splitlines()[-1])
+    before = float(np.median(seconds[variants[0]]))
+    print(f"pretrained:{args.shipped} at its acting settings (but for the overrides), {sum(map(len, episodes))} "
+          f"observations of {len(episodes)} eval episodes (v1 physics) x {args.repeats} turns, device {args.device}, "
           f"{threads} thread(s)")
-    print_table(["code", "planner_dtype", "median s / action", "p95", "speed-up (median) vs before fp32"],
-                [(tree, dtype, f"{np.median(t):.3f}", f"{np.percentile(t, 95):.3f}", f"{before / np.median(t):.1f}x")
-                 for (tree, dtype), t in seconds.items()])
+    print_table(["code", "overrides", "median s / action", "p95", "speed-up (median) vs before fp32"],
+                [(tree, words, f"{np.median(t):.3f}", f"{np.percentile(t, 95):.3f}", f"{before / np.median(t):.1f}x")
+                 for (tree, words), t in seconds.items()])
 
 
 def main() -> None:
@@ -159,6 +164,8 @@ def main() -> None:
     parser.add_argument("--before", default="5439810~1", help="the git revision timed as before (--shipped)")
     parser.add_argument("--states", type=int, default=6, help="eval-bank episodes recorded (--shipped)")
     parser.add_argument("--steps", type=int, default=4, help="steps per episode at most (--shipped)")
+    parser.add_argument("--acting", action="append", default=[], metavar="'KEY=VALUE ...'",
+                        help="with --shipped, also this tree with these planner overrides (repeatable)")
     args = parser.parse_args()
     if args.shipped:
         return shipped(args)

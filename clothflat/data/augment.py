@@ -39,6 +39,15 @@ def transform_action(action: torch.Tensor, k: int, flip: bool) -> torch.Tensor:
     return torch.cat([pick, place], dim=-1)
 
 
+def action_matrix(k: int, flip: bool) -> torch.Tensor:
+    """`transform_action(·, k, flip)` as the (4, 4) matrix M with transform_action(a) == a @ M: its
+    entries are 0 and ±1, so the product is exact."""
+    return transform_action(torch.eye(4), k, flip)
+
+
+VIEW_MATRICES = torch.stack([action_matrix(k, flip) for k, flip in VIEWS])  # (8, 4, 4), in VIEWS' order
+
+
 def random_symmetry_batch(images: dict[str, torch.Tensor], action: torch.Tensor,
                           generator: torch.Generator | None = None) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     """Give every sample of the batch (leading dimension) its own random rotation and flip, the same for

@@ -5,6 +5,7 @@ measured by benchmarks/bench_planner.py --shipped, not here."""
 import pytest
 import torch
 
+from clothflat.data.augment import VIEWS, transform_action
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import OneStepScorer, mlp_weights
 from tests.policies.test_views import _actions, batch  # noqa: F401 - batch is a fixture
@@ -83,3 +84,47 @@ def test_mlp_weights_casts_all_but_the_last_layer_and_refuses_other_heads():
     assert weights[-1][0].dtype == torch.float32
     with pytest.raises(ValueError, match="linear layers and ReLUs"):
         mlp_weights(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Tanh(), torch.nn.Linear(2, 1)), torch.bfloat16)
+
+
+@pytest.mark.parametrize("horizon", [1, 2])
+@torch.no_grad()
+def test_view_screen_scores_the_first_views_best_in_all_views_and_refuses_the_rest(batch, horizon):
+    local = {"action_local": horizon == 1}
+    full, screening = _policy(horizon=horizon, **local), _policy(horizon=horizon, view_screen=40, **local)
+    state, encoded = _belief(full, batch)
+    actions = _actions(200)
+    if horizon == 2:
+        actions = torch.cat([actions, _actions(200, seed=1)], dim=1)
+    exact = full.view_scorer(state, encoded)(actions)
+    screened = screening.view_scorer(state, encoded)(actions)
+    first = full.scorer(state.row(0), encoded.row(0))(actions)  # the first view (the observation as seen)
+    kept = torch.isfinite(screened)
+    assert int(kept.sum()) == 40
+    assert set(torch.nonzero(kept)[:, 0].tolist()) == set(torch.topk(first, 40).indices.tolist())
+    assert torch.allclose(screened[kept], exact[kept], atol=1e-6)
+    assert not bool(torch.isfinite(screened[~kept]).any()) and bool((screened[~kept] < 0).all())
+    few = actions[:30]  # no more samples than it keeps: the full score itself
+    assert torch.allclose(screening.view_scorer(state, encoded)(few), exact[:30], atol=1e-6)
+
+
+@torch.no_grad()
+def test_view_screen_plans_on_the_cloth_deterministically_and_refuses_fewer_than_the_elites(batch):
+    policy = _policy(view_screen=40, elite_fraction=0.05, stop_gain=None)
+    first = policy.select_action(batch)
+    samples, elites = policy.last_plan_trace[-1]
+    assert len(elites) == 15 and len(samples) > 40  # 300 x 0.05 elites, chosen among the screened 40
+    policy.reset()
+    assert torch.equal(first, policy.select_action(batch))
+    with pytest.raises(ValueError, match="view_screen=10 keeps fewer samples than CEM's 15 elites"):
+        PlaNetClothPickConfig(**{**SHIPPED_LIKE, "elite_fraction": 0.05, "view_screen": 10})
+    with pytest.raises(ValueError, match="view_screen=-1 must be an integer"):
+        PlaNetClothPickConfig(**{**SHIPPED_LIKE, "view_screen": -1})
+
+
+@pytest.mark.parametrize("views", [2, 4, 8])
+def test_in_views_is_transform_action_in_each_view_exactly(views):
+    policy = _policy(views=views)
+    for shape in [(300, 4), (5, 3, 4)]:
+        actions = torch.rand(*shape, generator=torch.Generator().manual_seed(views)) * 2 - 1
+        expected = torch.stack([transform_action(actions, *view) for view in VIEWS[:views]])
+        assert torch.equal(policy.in_views(actions), expected)

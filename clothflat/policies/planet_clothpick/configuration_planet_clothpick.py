@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
+from clothflat.planning import CEMConfig
 from clothflat.policies.config_base import IMAGE_KEY, WindowPolicyConfig
 from clothflat.policies.planet_clothpick.world_model import RANKING_LOSSES, expand_keys
 
@@ -65,6 +66,10 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     belief; a candidate's score is the mean over views of its score with the action carried into each view,
     minus `view_pessimism` times their standard deviation (an error of one view is seldom shared by all,
     so CEM finds fewer actions that only fool the model). The stop rule reads the mean over views.
+    `view_screen` M > 0 (views > 1; 0 is off) scores each CEM iteration's samples in the first view only
+    and gives the full score over all views to the M best of them, among which the elites are chosen: a
+    cheaper planner (the first view's pass and M samples in every view instead of all samples in every
+    view) that chooses differently where an elite of the full score is outside the first view's best M.
     Stop rule (`head` nc; off while `stop_gain` is None): when the planned action's predicted NC gain is
     below `stop_gain` and the predicted NC is at least `stop_nc`, the policy stops (a no-op that moves
     nothing; `policy.stopped` says so). With `stop_mask_scale` (the observed cloth mask's pixels per unit of
@@ -129,6 +134,7 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
     stop_mask_scale: float | None = None
     pick_seed_std: float | None = 0.2
     views: int = 1
+    view_screen: int = 0
     view_pessimism: float = 0.0
     seed: int = 0
 
@@ -199,6 +205,12 @@ class PlaNetClothPickConfig(WindowPolicyConfig):
                           ranges={name: (0, math.inf) for name in (
                               "observation_scale", "reward_scale", "kl_scale", "free_nats", "overshooting_kl_scale",
                               "prior_reward_scale", "observation_noise", "planner_stop_std")})
+        self.check_fields(integers={"view_screen": 0})
+        elites = CEMConfig(self.population, self.iterations, self.elite_fraction).elites
+        if 0 < self.view_screen < elites:
+            raise ValueError(f"planet_clothpick view_screen={self.view_screen} keeps fewer samples than CEM's "
+                             f"{elites} elites (population {self.population} x elite_fraction {self.elite_fraction}):"
+                             f" use 0 (off) or at least {elites}")
         if self.bit_depth > 8:
             raise ValueError(f"planet_clothpick bit_depth={self.bit_depth} must be at most 8 (the images' bits)")
 

@@ -10,7 +10,7 @@ from torch import Tensor
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from clothflat.data.augment import VIEWS, add_noise, quantise, random_symmetry_batch, transform_action, transform_image
+from clothflat.data.augment import VIEW_MATRICES, VIEWS, add_noise, quantise, random_symmetry_batch, transform_image
 from clothflat.env.coverage import mask_nc
 from clothflat.env.rewards import LARGE_ACTION, PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan, on_mask
@@ -82,6 +82,21 @@ def mlp_weights(head: torch.nn.Sequential, dtype: torch.dtype) -> list[tuple[Ten
         raise ValueError("mlp_weights reads a head of linear layers and ReLUs only")
     return [(m.weight.to(dtype), m.bias.to(dtype)) for m in layers[:-1]] + [(layers[-1].weight.float(),
                                                                             layers[-1].bias.float())]
+
+
+def screened(score, first_view, keep: int):
+    """`score(actions (N, H, 4)) -> (N,)` given only to the `keep` samples that `first_view` (a cheaper
+    score of the same samples) ranks best, -inf to the rest: CEM then picks its elites by `score` among
+    those. With `keep` or fewer samples, `score` itself."""
+    def screened_score(actions: Tensor) -> Tensor:
+        if len(actions) <= keep:
+            return score(actions)
+        best = torch.topk(first_view(actions).float(), keep).indices
+        values = torch.full((len(actions),), -float("inf"), device=actions.device)
+        values[best] = score(actions[best]).float()
+        return values
+
+    return screened_score
 
 
 class OneStepScorer:
@@ -313,7 +328,9 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
 
     def in_views(self, actions: Tensor) -> Tensor:
         """Actions (N, ..., 4) carried into each of the config's views -> (views, N, ..., 4)."""
-        return torch.stack([transform_action(actions, *view) for view in VIEWS[:self.config.views]])
+        views = self.config.views  # one product for all views, exact (the matrices' entries are 0 and ±1)
+        maps = VIEW_MATRICES[:views].to(actions).permute(1, 0, 2).reshape(4, views * 4)
+        return (actions.reshape(-1, 4) @ maps).view(*actions.shape[:-1], views, 4).movedim(-2, 0).contiguous()
 
     def posterior(self, encoded: Encoded, filtered: bool = False) -> RSSMState:
         """The posterior state of an encoded observation: from a zero belief, or, with `filtered`, from the
@@ -350,13 +367,16 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
         """score(actions (N, H, 4)) -> (N,): the mean over the views (batch rows of `state` and `encoded`)
         of the predicted return with the actions carried into each view, less `view_pessimism` times their
         std. At horizon 1 all views are scored in one pass (`OneStepScorer`, in `planner_dtype`), otherwise
-        one after another."""
-        views = self.config.views
+        one after another. With `view_screen` M, only the M samples that the first view ranks best get that
+        score (`screened`)."""
+        views, screen = self.config.views, self.config.view_screen
         if self.config.horizon == 1:
             dtype = torch.bfloat16 if self.config.planner_dtype == "bf16" else torch.float32
             one_pass = OneStepScorer(self.model, state, encoded, self._reward_function(state), dtype)
             if views == 1:
                 return one_pass
+            first_view = OneStepScorer(self.model, state.row(0), encoded.row(0),
+                                       self._reward_function(state.row(0)), dtype) if screen else None
 
             def view_values(actions: Tensor) -> Tensor:
                 return one_pass.view_rewards(self.in_views(actions[:, 0]))
@@ -364,6 +384,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             scorers = [self.scorer(state.row(g), encoded.row(g)) for g in range(views)]
             if views == 1:
                 return scorers[0]
+            first_view = scorers[0]
 
             def view_values(actions: Tensor) -> Tensor:
                 return torch.stack([f(a) for f, a in zip(scorers, self.in_views(actions))])
@@ -372,7 +393,7 @@ class PlaNetClothPickPolicy(PreTrainedPolicy):
             values = view_values(actions)
             return values.mean(0) - self.config.view_pessimism * values.std(0, unbiased=False)
 
-        return score
+        return screened(score, first_view, screen) if screen else score
 
     def scorer(self, state: RSSMState, encoded: Encoded):
         """score(actions (N, H, 4)) -> predicted return (N,) from the belief `state` (batch 1) of the
