@@ -127,7 +127,14 @@ def shipped(args) -> None:
     """Before and after on one shipped model: median and p95 seconds per action per variant."""
     from clothflat.policies.pretrained import resolve_pretrained
 
+    from clothflat.eval.runner import CheckpointActor
+
     model = resolve_pretrained(f"pretrained:{args.shipped}")
+    for words in args.acting:  # refused by name before anything is timed
+        try:
+            CheckpointActor(model, **key_values(words.split()))
+        except ValueError as err:
+            sys.exit(f"bench_planner.py: --acting {words!r}: {err}")
     episodes = record_episodes(model, args.states, args.steps)
     trees = {f"before ({args.before})": worktree(args.before), "after (this tree)": Path(__file__).resolve().parents[1]}
     after = list(trees)[1]
