@@ -32,7 +32,8 @@ def test_result_is_a_whole_run_on_its_bank(path):
     assert path.stem.endswith("-fm") == (config["overrides"].get("mask_source") == "model")
     if path.parents[1].name == "planner-results":  # e.g. screen50-pop250-seed1: the overrides and seed it names
         assert path.stem.endswith(f"-seed{config['seed']}") or config["seed"] == 0
-        assert path.stem.startswith("screen50-pop250") == (config["overrides"] == {"view_screen": 50, "population": 250})
+        assert ("screen50-pop250" in path.stem) == (config["overrides"] == {"view_screen": 50, "population": 250})
+        assert path.stem.startswith("rgb2rgb-s1") == ("rgb2rgb-s1" in result["policy"])
     assert [result["summary"][f"tier {t}"]["episodes"] for t in range(5)] == [20] * 5
     for episode in result["episodes"]:
         assert len(episode["nc"]) == 21 and all(0 <= nc <= 1.05 for nc in episode["nc"])
