@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--acting", action="append", default=[], metavar="'KEY=VALUE ...'",
                         help="planner overrides of one row (repeatable)")
     args = parser.parse_args()
-    if args.states.rpartition(":")[2] == "eval" or args.states == "eval":
+    if args.states.rpartition(":")[2] == "eval":  # "eval", or PATH:eval
         parser.error(f"--states {args.states}: probe on dev states, the eval states are for the closed loop")
     model = resolve_pretrained(f"pretrained:{args.shipped}")
     policy = PlaNetClothPickPolicy.from_pretrained(model).eval()
