@@ -7,13 +7,13 @@ conditioning lever (action-local features, Fourier features), the stop rule and 
     python benchmarks/bench_planner.py [--population 5000] [--iterations 100] [--repeats 2] [--device cpu]
 
 With --shipped NAME, instead: seconds per action of a shipped model at its own acting settings, before
-(the code of git revision --before, checked out in a worktree under /tmp) and after (this tree) in one run,
-fp32 and bf16, on the observations of a few eval-bank episodes at the v1 physics (the shipped models' own),
-each variant in its own process and the variants taking turns, so that a shared machine slows them alike;
-each --acting adds this tree with those planner overrides (other acting settings, so another planner):
+(the code and the shipped folder of git revision --before, checked out in a worktree under /tmp: the acting
+settings shipped then) and after (this tree) in one run, fp32 and bf16, on the observations of a few eval-bank
+episodes at the v1 physics, each variant in its own process and the variants taking turns, so that a shared
+machine slows them alike; each --acting adds this tree with those planner overrides (another planner):
 
-    OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/bench_planner.py --shipped cpu-small --before 5439810~1 \
-        --acting "view_screen=50 population=250"
+    OMP_NUM_THREADS=1 taskset -c 1 python benchmarks/bench_planner.py --shipped cpu-small --before 90082bf \
+        --acting "view_screen=0 population=500"
 """
 
 from __future__ import annotations
@@ -138,6 +138,10 @@ def shipped(args) -> None:
     episodes = record_episodes(model, args.states, args.steps)
     trees = {f"before ({args.before})": worktree(args.before), "after (this tree)": Path(__file__).resolve().parents[1]}
     after = list(trees)[1]
+    # each tree acts with its own shipped folder: the same weights, and the acting settings shipped then
+    folders = {tree: root / model.relative_to(trees[after]) for tree, root in trees.items()}
+    if not folders[list(trees)[0]].is_dir():
+        sys.exit(f"bench_planner.py: pretrained:{args.shipped} was not shipped at {args.before}")
     variants = [(tree, f"planner_dtype={dtype}") for tree in trees for dtype in ("fp32", "bf16")]
     variants += [(after, words) for words in args.acting]
     seconds = {v: [] for v in variants}
@@ -148,7 +152,7 @@ def shipped(args) -> None:
         for _ in range(args.repeats):
             for tree, words in variants:
                 env = {**os.environ, "PYTHONPATH": str(trees[tree])}
-                out = subprocess.run([sys.executable, "-c", TIMER, str(model), file.name,
+                out = subprocess.run([sys.executable, "-c", TIMER, str(folders[tree]), file.name,
                                       json.dumps(key_values(words.split())), threads, args.device],
                                      cwd=trees[tree], env=env, check=True, capture_output=True, text=True).stdout
                 seconds[tree, words] += json.loads(out.strip().splitlines()[-1])

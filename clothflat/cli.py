@@ -377,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
                     help="the env's physics preset, and of it the packaged bank for a named split")
     ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
-                    help="planner overrides for checkpoints, e.g. population=2000 iterations=30 mask_source=none")
+                    help="planner overrides for checkpoints, e.g. population=1000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)
     rep = sub.add_parser("report", help="lay several eval results side by side")
     rep.add_argument("results", nargs="+", help="result.json files of clothflat eval")

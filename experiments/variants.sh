@@ -26,10 +26,11 @@ mkdir -p "$out/runs"
 [ -f "$heldout" ] || clothflat states build --physics v2 --seed 2027 --count 500 --eval-count 100 --out "$heldout"
 
 parse_run() {  # VARIANT[:SEED] -> variant, seed, the run's name VARIANT-sSEED, its rows (-fm: mask variants)
-  # and checkpoint; RGB2Mask's seed 0 is the shipped model (pretrained:cpu-small is that run, at 8,280 updates)
+  # and checkpoint; RGB2Mask's seed 0 is the shipped model (pretrained:cpu-small is that run, at 8,280 updates),
+  # evaluated at the presets' acting settings (it ships with the view screen since 0.9.0), as every other row
   variant="${1%%:*}"; seed=0; [[ "$1" == *:* ]] && seed="${1#*:}"; name="$variant-s$seed"; row="${name%-s0}"
-  ckpt="$out/runs/$name/checkpoints/last"; shipped=""
-  if [ "$name" = rgb2mask-s0 ]; then ckpt=pretrained:cpu-small shipped=" (cpu-small)"; fi
+  ckpt="$out/runs/$name/checkpoints/last"; shipped=""; acting=""
+  if [ "$name" = rgb2mask-s0 ]; then ckpt=pretrained:cpu-small shipped=" (cpu-small)" acting="view_screen=0 population=500"; fi
   rows=("$row")
   if [[ "$variant" == *2mask ]]; then rows+=("$row-fm"); fi
 }
@@ -62,10 +63,10 @@ for run in "${train[@]}"; do
 done
 wait
 
-evaluate() {  # bank row label checkpoint [planner overrides]
-  local dir="$out/$1/$2" states=eval extra=()
+evaluate() {  # bank row label checkpoint [planner overrides, one word: "KEY=VALUE ..."]
+  local dir="$out/$1/$2" states=eval extra=() words
   [ "$1" = v2-heldout ] && states="$heldout:eval"
-  [ -n "${5:-}" ] && extra=(--planner "$5")
+  if [ -n "${5:-}" ]; then read -ra words <<< "$5"; extra=(--planner "${words[@]}"); fi
   [ -f "$results/$1/$2.json" ] && return 0
   mkdir -p "$dir" "$results/$1"
   if clothflat eval --policy "$4" --states "$states" ${EPISODES:+--episodes "$EPISODES"} --steps 20 --workers 1 \
@@ -83,10 +84,10 @@ for run in "${runs[@]}"; do  # each run's rows on both banks, two at a time, the
   parse_run "$run"            # short keeps whole runs (a checkpoint does not outlive its checkout)
   for bank in v2-eval v2-heldout; do
     slot
-    evaluate "$bank" "$row" "$(label "$variant")$shipped${row#"$variant"}" "$ckpt" &
+    evaluate "$bank" "$row" "$(label "$variant")$shipped${row#"$variant"}" "$ckpt" "$acting" &
     if [ "${#rows[@]}" -gt 1 ]; then
       slot
-      evaluate "$bank" "$row-fm" "$(label "$variant")-fm${row#"$variant"}" "$ckpt" mask_source=model &
+      evaluate "$bank" "$row-fm" "$(label "$variant")-fm${row#"$variant"}" "$ckpt" "mask_source=model $acting" &
     fi
   done
 done

@@ -5,7 +5,7 @@ import pytest
 from clothflat.demo import SHIPPED_LABEL, run_demo
 
 
-CHEAP = {"views": 2, "population": 100, "iterations": 3}  # the tiny variant plans cheaper (the real demo: 8 x 500 x 10)
+CHEAP = {"views": 2, "population": 100, "iterations": 3}  # the tiny variant plans cheaper (the real demo: each model's own settings)
 
 
 def test_tiny_demo_runs_every_stage_then_reuses_them(recipe, tmp_path, capsys):

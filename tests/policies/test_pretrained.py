@@ -1,6 +1,7 @@
 """The shipped model: `pretrained:` names, its card, and its stop rule on flat and crumpled cloth."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +11,8 @@ from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
 from clothflat.env.coverage import mask_nc_scale
 from clothflat.env.states import mask_readings
-from clothflat.policies.planet_clothpick import PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
 from clothflat.policies.pretrained import RENAMED, RETIRED, SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
@@ -82,6 +84,28 @@ def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(name, ph
 def test_card_config_is_valid_json_with_the_acting_settings():
     config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
     assert config["type"] == "planet_clothpick" and 0 <= config["stop_nc"] <= 1
+
+
+def _card_acting_settings(name: str) -> dict:
+    row = next(line for line in (SHIPPED_DIR / name / "README.md").read_text().splitlines()
+               if line.startswith("| acting settings |"))
+    return {key: json.loads(value) for key, value in re.findall(r'(\w+)=("[^"]*"|[^,\s]+)', row.split("|")[2])}
+
+
+@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-v1", "cpu-small-screen"])
+def test_each_card_states_the_acting_settings_its_config_acts_with(name):
+    # a field the card leaves out (added after it was written) must be at its default: off
+    acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained(f"pretrained:{name}")))
+    card = _card_acting_settings(name)
+    assert len(card) >= 19 and set(card) <= set(acting)
+    default = acting_settings(PlaNetClothPickConfig())
+    assert acting == {key: card.get(key, default[key]) for key in acting}
+
+
+def test_the_shipped_model_plans_with_the_view_screen_and_its_card_says_how_to_undo_it():
+    acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained("pretrained:cpu-small")))
+    assert (acting["views"], acting["view_screen"], acting["population"]) == (8, 50, 250)
+    assert "`--planner view_screen=0 population=500` acts as 0.8.0 did" in (SHIPPED_DIR / "cpu-small" / "README.md").read_text()
 
 
 @pytest.mark.parametrize("physics", ["v1", "v2"])
