@@ -31,7 +31,9 @@ def test_the_variant_presets_differ_only_in_inputs_and_outputs():
         assert (preset["policy"]["inputs"], preset["policy"]["outputs"]) == (inputs, outputs)
         assert _without_io(preset) == _without_io(best)
     shipped = json.loads((POLICIES.parent / "clothflat" / "pretrained" / "cpu-small" / "config.json").read_text())
-    assert {k: shipped[k] for k in best["policy"]} == best["policy"]  # the recipe and acting of the shipped model
+    # the shipped model is the preset's recipe and acting, with the view screen since 0.9.0 (the variants plan without)
+    assert {k: shipped[k] for k in best["policy"]} == {**best["policy"], "population": 250}
+    assert (shipped["view_screen"], best["policy"].get("view_screen", 0)) == (50, 0)
 
 
 @pytest.mark.parametrize("name", sorted(VARIANTS))
