@@ -2,10 +2,10 @@
 
 Copies CHECKPOINT's pretrained_model folder to clothflat/pretrained/NAME (planner settings given with
 --planner are written into its config.json, so the shipped model acts as it was evaluated) and writes
-README.md: the dataset recipe, version and sha256, the exact training command and seed, the commit,
-and the result tables of the given evaluation results (one section per bank); `--earlier CARD --keep LABEL
-...` carries rows measured earlier on the same banks (e.g. the model it replaces, the reference rows) from
-another card's tables into this card's, marked as such.
+README.md: the dataset recipe, version and sha256, the exact training command and seed, the commit, every
+acting setting it ships with, and the result tables of the given evaluation results (one section per bank);
+`--earlier CARD --keep LABEL ...` carries rows measured earlier on the same banks (e.g. the model it
+replaces, the reference rows) from another card's tables into this card's, marked as such.
 
     python scripts/ship_model.py outputs/run/checkpoints/last cpu-small --dataset datasets/generated/small \
         --command "clothflat train ..." --planner stop_gain=0.005 --results "eval bank=a.json,b.json" ...
@@ -31,7 +31,7 @@ from clothflat.cli import key_values
 from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
 from clothflat.eval.runner import planet_actor
 from clothflat.jsonfiles import read_json
-from clothflat.policies.pretrained import SHIPPED_DIR
+from clothflat.policies.pretrained import SHIPPED_DIR, acting_words
 
 MAX_BYTES = 25 * 2**20
 HALF_NOTE = ("float16 (cast to float32 on loading; planning is chaotic, so only results measured on these "
@@ -150,7 +150,7 @@ def main() -> None:
         f"| seed | {train_config.get('seed')} |",
         f"| updates | {step} |",
         f"| commit (shipped from) | `{commit}` |",
-        f"| acting settings | {', '.join(args.planner) or 'as trained'} |",
+        f"| acting settings | {acting_words(staged, ', ')} |",
         f"| weights | {HALF_NOTE if args.half else 'float32, as trained'} |",
         "", args.notes, "",
         f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{out.relative_to(SHIPPED_DIR.parent.parent)}\")`, "

@@ -131,5 +131,5 @@ def test_shipping_checks_everything_before_it_replaces_a_model(dataset, tmp_path
     config = json.loads((shipped / "old" / "config.json").read_text())
     assert (config["mask_source"], config["views"]) == ("none", 2)
     card = (shipped / "old" / "README.md").read_text()
-    assert "| seed | 3 |" in card and "mask_source=none, views=2" in card
+    assert "| seed | 3 |" in card and 'mask_source="none", ' in card and "views=2, " in card  # every acting setting
     assert sorted(p.name for p in shipped.iterdir()) == ["old"]  # nothing staged is left beside it

@@ -43,13 +43,14 @@ def resolve_pretrained(spec: str) -> Path:
     return SHIPPED_DIR / name
 
 
-def acting_words(spec: str) -> str:
-    """A shipped planet_clothpick model's acting settings as `clothflat eval --planner` KEY=VALUE words
-    (values as JSON), for acting another checkpoint as the shipped one does."""
+def acting_words(model: str | Path, sep: str = " ") -> str:
+    """A planet_clothpick model's acting settings (`pretrained:NAME` or a model folder) as `clothflat eval
+    --planner` KEY=VALUE words (values as JSON) joined by `sep`, for acting another checkpoint as it does."""
     import json
 
     from clothflat.policies.planet_clothpick import PlaNetClothPickConfig
     from clothflat.policies.planet_clothpick.configuration_planet_clothpick import acting_settings
 
-    config = PlaNetClothPickConfig.from_pretrained(resolve_pretrained(spec))
-    return " ".join(f"{key}={json.dumps(value)}" for key, value in acting_settings(config).items())
+    folder = resolve_pretrained(model) if is_pretrained(model) else Path(model)
+    config = PlaNetClothPickConfig.from_pretrained(folder)
+    return sep.join(f"{key}={json.dumps(value)}" for key, value in acting_settings(config).items())

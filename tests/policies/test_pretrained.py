@@ -92,7 +92,7 @@ def _card_acting_settings(name: str) -> dict:
     return {key: json.loads(value) for key, value in re.findall(r'(\w+)=("[^"]*"|[^,\s]+)', row.split("|")[2])}
 
 
-@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-v1", "cpu-small-screen"])
+@pytest.mark.parametrize("name", shipped_models())
 def test_each_card_states_the_acting_settings_its_config_acts_with(name):
     # a field the card leaves out (added after it was written) must be at its default: off
     acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained(f"pretrained:{name}")))
