@@ -96,7 +96,7 @@ def _dataset_pull(args: argparse.Namespace) -> None:
 def _dataset_check(args: argparse.Namespace) -> None:
     from clothflat.data.check import check_dataset, format_report
 
-    report = check_dataset(args.dir)
+    report = check_dataset(args.dir, progress=True)
     print(format_report(report))
     if report["problems"]:
         raise SystemExit(1)
@@ -309,8 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0, help="the crumpling seed (the shipped bank: 0)")
     build.add_argument("--bins", help="tier bins on the initial NC as lo:hi,lo:hi,... (default: the authors')")
     build.add_argument("--workers", type=int, default=1, help="processes crumpling in parallel")
-    build.add_argument("--physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
-                       help="crumple at this physics preset (docs/physics-v2.md; v1: no cloth-cloth contact)")
+    build.add_argument("--task", "--physics", dest="physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
+                       help="crumple at this task's physics (v3: physics v2 at the paper's framing; v2: the same "
+                            "physics at the close framing; v1: no cloth-cloth contact; docs/environment.md)")
     build.add_argument("--out", required=True, help="output .npz")
     build.set_defaults(func=_states_build)
     info = states.add_parser("info", help="summarise a bank: eval, dev, all or a path")
@@ -342,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the folder to pull into")
     p.add_argument("--remote", help="the mirror it was pushed to (default: the Hub)")
     p.set_defaults(func=_dataset_pull)
-    p = dsub.add_parser("check", help="counts, proportions, NaN scan and a stock LeRobot load")
+    p = dsub.add_parser("check", help="counts, metadata, every frame decoded, every value checked, a stock load")
     p.add_argument("dir", help="the dataset folder")
     p.set_defaults(func=_dataset_check)
     p = dsub.add_parser("augment", help="materialise rotated/flipped copies as a new dataset version")
@@ -374,8 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--ray-address", help="address of a running Ray cluster (default: start Ray locally)")
     ev.add_argument("--device", default="cpu", help="torch device of a checkpoint: cpu, cuda")
     ev.add_argument("--label", help="the row's name in tables (default: the policy's)")
-    ev.add_argument("--physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
-                    help="the env's physics preset, and of it the packaged bank for a named split")
+    ev.add_argument("--task", "--physics", dest="physics", choices=PHYSICS, default=DEFAULT_PHYSICS,
+                    help="the task (physics and camera framing; v3, the default: the paper's framing; v2 and v1: "
+                         "the close framing of clothflat 0.x), and of it the packaged bank for a named split")
     ev.add_argument("--planner", nargs="*", metavar="KEY=VALUE",
                     help="planner overrides for checkpoints, e.g. population=1000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)
@@ -403,8 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--frame", type=int, default=1,
                       help="for `view model --figure`: the frame shown (its one-step prediction is from the one before)")
     view.add_argument("--labels", nargs="+", help="for `view model --figure`: row names, one per checkpoint")
-    view.add_argument("--physics", nargs="+", choices=PHYSICS, default=["v1", DEFAULT_PHYSICS],
-                      help="for `view crumple`: the physics presets side by side")
+    view.add_argument("--task", "--physics", dest="physics", nargs="+", choices=PHYSICS, default=["v2", DEFAULT_PHYSICS],
+                      help="for `view crumple`: the tasks side by side (default: the close framing beside the paper's)")
     view.set_defaults(func=_view)
 
     diag = sub.add_parser("diagnose", help="held-out model diagnostics: reconstruction, ΔNC error, sign accuracy")

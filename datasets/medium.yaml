@@ -1,8 +1,8 @@
 # medium: about 4,000 episodes with the paper's proportions at the fast physics preset (v2-fast; 1.0.0 at
 # v1-fast took 40 minutes on 2 cores): the data-size point that fits the 60-minute generation budget.
 name: medium
-version: 2.0.0
-physics: v2-fast  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1-fast
+version: 3.0.0
+physics: v3-fast  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: The paper's data mixture at 4,000 episodes of 20 steps.
 seed: 0
 steps: 20

@@ -1,8 +1,8 @@
 # mix56k-20: the mix56k mixture at 1/20 of its size (2,805 episodes of 20 steps, the same proportions;
 # about an hour on 2 cores, minutes on a Ray cluster): a real slice of the paper's data.
 name: mix56k-20
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: PlaNet-ClothPick's mixture at 1/20 of its size (2,800 train, 5 world-model test).
 seed: 0
 steps: 20

@@ -1,7 +1,7 @@
 # mix56k: the paper's full mixture, 56,100 episodes of 20 steps (about 40 core-hours: use Ray).
 name: mix56k
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: PlaNet-ClothPick's 56,100-episode mixture (56,000 train, 100 world-model test).
 seed: 0
 steps: 20

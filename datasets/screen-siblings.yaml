@@ -1,8 +1,8 @@
 # screen-siblings: 320 sibling groups of 8 candidate actions (2,560 one-step outcomes), the ranking data of a
 # screen (with `screen`); the same mixture and roots as `siblings`, another seed.
 name: screen-siblings
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 320 root states, for screens.
 seed: 8
 steps: 20

@@ -1,8 +1,8 @@
 # screen: the paper's mixture at 300 episodes, for screening levers cheaply (with screen-siblings, 40 minutes
 # of generation on a slow 2-core machine); not a budget recipe: screens compare rows on it alone.
 name: screen
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: The paper's data mixture at 300 episodes of 20 steps, for screens.
 seed: 0
 steps: 20

@@ -3,8 +3,8 @@
 # 1.0.0 had 1,600 groups at v1 (20 minutes); 2.0.0 had 1,280 at v2 (31 minutes, 62 with small-half: over the
 # 60 minutes of generation that a run's data may cost); 2.1.0 cuts to 1,152 to fit inside them.
 name: siblings
-version: 2.1.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1, 2.x at v2
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: Sibling groups for ranking, 8 candidate pick-and-place actions simulated from each of 1,152 root states.
 seed: 7
 steps: 20

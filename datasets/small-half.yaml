@@ -1,8 +1,8 @@
 # small-half: the first recipe of a ranking run: 1,000 episodes of the paper's mixture (half of small), so that
 # with siblings (about 30 minutes) the data of a run fits 60 minutes of generation on 2 cores.
 name: small-half
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: The paper's data mixture at 1,000 episodes of 20 steps (half of small).
 seed: 0
 steps: 20

@@ -1,7 +1,7 @@
 # small: about 2,000 episodes with the paper's proportions (about 40 minutes on 2 cores).
 name: small
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: The paper's data mixture at 2,000 episodes of 20 steps.
 seed: 0
 steps: 20

@@ -1,7 +1,7 @@
 # tiny: tens of episodes with the paper's proportions, for tests and the demo (about 2 minutes on 2 cores).
 name: tiny
-version: 2.0.0
-physics: v2  # cloth-cloth contact (docs/physics-v2.md); 1.0.0 was made at v1
+version: 3.0.0
+physics: v3  # task v3: physics v2 at the paper's framing (docs/environment.md); 1.x: v1, 2.x: task v2 (the close framing)
 description: The paper's data mixture in miniature (24 episodes of 10 steps).
 seed: 0
 steps: 10

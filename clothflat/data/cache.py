@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from clothflat.data.check import damaged_frame
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, open_local_dataset
 from clothflat.jsonfiles import read_json
@@ -96,25 +97,31 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
         dtype = np.int64 if name.endswith("index") else (np.bool_ if name in ("mispick", "is_terminal") else np.float32)
         arrays[name] = np.lib.format.open_memmap(folder / f"{name}.npy", "w+", dtype, (n, width) if width > 1 else (n,))
     for i in tqdm(range(n), desc="decoding dataset", unit="frame", disable=not progress):
-        item = ds[i]
-        if "rgb" in arrays:
-            arrays["rgb"][i] = (item[IMAGE_FEATURE["rgb"]].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
-        if "depth" in arrays:
-            arrays["depth"][i] = item[IMAGE_FEATURE["depth"]].permute(1, 2, 0).numpy() / 1000.0  # mm -> m
-        if "mask" in arrays:
-            arrays["mask"][i] = item[IMAGE_FEATURE["mask"]][0].numpy() > 0.5
-        for name, (feature, _) in SCALARS.items():
-            arrays[name][i] = item[feature].numpy()
+        try:
+            _store_frame(arrays, i, ds[i])
+        except Exception as err:  # noqa: BLE001 - PIL, pyav, datasets and numpy each raise their own types
+            raise damaged_frame(root, i, err) from None
     for name in ("action", "reward", "nc"):  # a NaN here would surface as a torch error deep in training
         bad = np.flatnonzero(~np.isfinite(arrays[name]).reshape(n, -1).all(1))
         if len(bad):
-            raise ValueError(f"dataset {root}: {len(bad)} frames with non-finite {SCALARS[name][0]} (the first "
-                             f"at frame {int(bad[0])}, episode {int(arrays['episode_index'][bad[0]])})")
+            raise damaged_frame(root, int(bad[0]))
     for array in arrays.values():
         array.flush()
     stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,
                                  "arrays": sorted(arrays)}))
     return SequenceCache.load(folder)
+
+
+def _store_frame(arrays: dict[str, np.ndarray], i: int, item: dict) -> None:
+    """Frame `i` as stock LeRobot loads it into the cache's arrays (uint8 RGB and mask, depth in metres)."""
+    if "rgb" in arrays:
+        arrays["rgb"][i] = (item[IMAGE_FEATURE["rgb"]].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    if "depth" in arrays:
+        arrays["depth"][i] = item[IMAGE_FEATURE["depth"]].permute(1, 2, 0).numpy() / 1000.0  # mm -> m
+    if "mask" in arrays:
+        arrays["mask"][i] = item[IMAGE_FEATURE["mask"]][0].numpy() > 0.5
+    for name, (feature, _) in SCALARS.items():
+        arrays[name][i] = item[feature].numpy()
 
 
 def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],

@@ -80,7 +80,7 @@ def run_episode(recipe: Recipe, spec: EpisodeSpec, bank) -> tuple[dict, dict]:
         action = np.asarray(policy(obs, info), dtype=np.float32)
         acting = getattr(policy, "active_name", spec.policy)
         obs, reward, _, _, info = env.step(action)
-        record.add(obs, action, reward, info, names.index(acting))
+        record.add(obs, action, reward, info, names.index(acting), stop=getattr(policy, "stopped", False))
     episode, unstable = record.arrays(), record.unstable
     meta = {"episode_index": spec.index, "policy": spec.policy, "params": spec.params, "group": spec.group,
             "start": spec.start, "state_instance": int(bank.instance[state]), "initial_nc": float(episode["nc"][0]),

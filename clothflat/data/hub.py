@@ -3,6 +3,9 @@ an s3:// URL) with a checksum manifest verified on pull.
 
 Mirror layout: `<remote>/<repo_id>/v<X.Y.Z>/` holds the dataset's files and `manifest.json`
 (sha256 and size of every file), written last, so a version without a manifest is not published.
+A pulled manifest is untrusted: a path that is not plain names under the version's folder (`..`, an
+absolute path, a hidden or odd name) is refused before anything is written, a link on a mirror is refused,
+and every file is checked against its size and sha256 before the folder is moved into place.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 from huggingface_hub import HfApi, hf_hub_download, snapshot_download
+from huggingface_hub.errors import RemoteEntryNotFoundError
 
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.data.recipe import SEMVER
@@ -25,6 +29,8 @@ from clothflat.paths import out_folder
 
 MANIFEST = "manifest.json"
 REPO_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*")
+PATH_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")  # one name of a manifest path: never '', '.', '..'
+SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 class PublishError(RuntimeError):
@@ -55,6 +61,22 @@ def build_manifest(root: str | Path) -> dict[str, dict]:
     return files
 
 
+def manifest_files(document, where: str) -> dict[str, dict]:
+    """The `files` of a manifest document: each a relative path of plain names (letters, digits, '.', '_',
+    '-'; no '..', no absolute path, no hidden name) with a sha256 and a size; else a PublishError naming it."""
+    files = document.get("files") if isinstance(document, dict) else None
+    if not isinstance(files, dict):
+        raise PublishError(f"manifest of {where} holds no `files` mapping; refused")
+    for rel, entry in files.items():
+        if not all(PATH_PART.fullmatch(part) for part in rel.split("/")):
+            raise PublishError(f"manifest of {where} lists {rel!r}: not a relative path of plain names (letters, "
+                               "digits, '.', '_', '-'; no '..', absolute path or hidden name); refused")
+        sha, size = (entry.get("sha256"), entry.get("size")) if isinstance(entry, dict) else (None, None)
+        if not (isinstance(sha, str) and SHA256.fullmatch(sha) and type(size) is int and size >= 0):
+            raise PublishError(f"manifest of {where}: {rel!r} has {entry!r}, not a sha256 and a size; refused")
+    return files
+
+
 def dataset_digest(root: str | Path) -> str:
     """One sha256 over the manifest: equal digests mean byte-identical datasets."""
     return hashlib.sha256(json.dumps(build_manifest(root), sort_keys=True).encode()).hexdigest()
@@ -66,6 +88,8 @@ def verify_manifest(root: Path, manifest: dict[str, dict]) -> None:
     for rel, entry in manifest.items():
         if rel not in actual:
             raise PublishError(f"{rel} is missing")
+        if actual[rel]["size"] != entry["size"]:
+            raise PublishError(f"{rel} is {actual[rel]['size']} bytes, its manifest says {entry['size']}")
         if actual[rel] != entry:
             raise PublishError(f"{rel} fails its checksum (expected sha256 {entry['sha256'][:12]})")
     extra = sorted(set(actual) - set(manifest))
@@ -105,7 +129,7 @@ def push(root: str | Path, repo_id: str, version: str, remote: str | None = None
     problems = check_dataset(root)["problems"]
     if problems:
         raise PublishError(f"dataset {root} is not published: {'; '.join(problems)}")
-    manifest = build_manifest(root)
+    manifest = manifest_files({"files": build_manifest(root)}, f"dataset {root}")  # what a pull would refuse
     if remote is None:
         return _hub_push(root, repo_id, version, manifest)
     mirror = open_mirror(remote)
@@ -121,24 +145,25 @@ def push(root: str | Path, repo_id: str, version: str, remote: str | None = None
 
 
 def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None) -> Path:
-    """Fetch `repo_id` at `version` into `out`, verifying every file against the manifest first."""
+    """Fetch `repo_id` at `version` into `out`: its manifest is checked before anything is written, and every
+    file against it before the staged folder becomes `out`; a failed pull leaves nothing behind."""
     out = Path(out)
     check_repo_id(repo_id)
     version = normalise_version(version)
     out_folder(out, "output folder")
     if out.exists() and any(out.iterdir()):
         raise ValueError(f"output folder {out} is not empty")
+    prefix = f"{repo_id}/{version}"
+    mirror = None if remote is None else open_mirror(remote)
+    manifest = _hub_manifest(repo_id, version) if mirror is None else mirror.read_manifest(prefix)
+    if manifest is None:
+        raise FileNotFoundError(f"{repo_id} {version} is not published at {remote}")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=".pull-", dir=out.parent))  # same filesystem: the final move is a rename
     try:
-        if remote is None:
-            manifest = _hub_pull(repo_id, version, staging)
+        if mirror is None:
+            _hub_download(repo_id, version, staging)
         else:
-            mirror = open_mirror(remote)
-            prefix = f"{repo_id}/{version}"
-            manifest = mirror.read_manifest(prefix)
-            if manifest is None:
-                raise FileNotFoundError(f"{repo_id} {version} is not published at {remote}")
             mirror.download(prefix, manifest, staging)
         verify_manifest(staging, manifest)
         if out.exists():
@@ -157,7 +182,7 @@ class DirectoryMirror:
 
     def read_manifest(self, prefix: str) -> dict | None:
         path = self.base / prefix / MANIFEST
-        return read_json(path)["files"] if path.exists() else None
+        return manifest_files(read_json(path), str(path)) if path.exists() else None
 
     def upload(self, root: Path, prefix: str, manifest: dict) -> None:
         target = self.base / prefix
@@ -171,11 +196,19 @@ class DirectoryMirror:
         os.replace(tmp, target)
 
     def download(self, prefix: str, manifest: dict, dest: Path) -> None:
-        for rel in manifest:
-            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        """Copy the manifest's files into `dest`; a link, or a file of another size, is refused before copying."""
+        top = (self.base / prefix).resolve()
+        for rel, entry in manifest.items():
             src = self.base / prefix / rel
-            if src.exists():
-                shutil.copyfile(src, dest / rel)
+            if src.is_symlink() or (src.exists() and not src.resolve().is_relative_to(top)):
+                raise PublishError(f"{rel} on mirror {self.base / prefix} is a link; refused")
+            if not src.exists():
+                continue  # verify_manifest names it
+            if src.stat().st_size != entry["size"]:
+                raise PublishError(f"{rel} on mirror {self.base / prefix} is {src.stat().st_size} bytes, its "
+                                   f"manifest says {entry['size']}; refused")
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dest / rel)
 
 
 class S3Mirror:
@@ -213,7 +246,7 @@ class S3Mirror:
                 if err.response.get("Error", {}).get("Code") in ("NoSuchKey", "404"):
                     return None
                 raise
-        return json.loads(body)["files"]
+        return manifest_files(json.loads(body), f"s3://{self.bucket}/{self._key(prefix, MANIFEST)}")
 
     def upload(self, root: Path, prefix: str, manifest: dict) -> None:
         with self._s3_errors():
@@ -244,14 +277,24 @@ def _hub_error(err: Exception) -> PublishError:
                         "use --remote for a mirror")
 
 
+@contextlib.contextmanager
+def _hub_errors():
+    """Network, auth and offline errors of the Hub as one PublishError (clothflat's own pass through)."""
+    try:
+        yield
+    except PublishError:
+        raise
+    except Exception as err:  # noqa: BLE001 - huggingface_hub, requests and httpx each raise their own types
+        raise _hub_error(err) from None
+
+
 def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
     api = HfApi()
-    try:
+    with _hub_errors():
         refs = api.list_repo_refs(repo_id, repo_type="dataset") if api.repo_exists(repo_id, repo_type="dataset") \
             else None
         if refs is not None and version in {t.name for t in refs.tags}:
-            remote_manifest = _hub_manifest(repo_id, version)
-            if remote_manifest == manifest:
+            if _hub_manifest(repo_id, version) == manifest:
                 return f"hf://datasets/{repo_id}@{version} (already published, identical)"
             raise PublishError(f"{repo_id} {version} is already on the Hub with different content; bump the version")
         api.create_repo(repo_id, repo_type="dataset", exist_ok=True)
@@ -261,27 +304,22 @@ def _hub_push(root: Path, repo_id: str, version: str, manifest: dict) -> str:
             api.upload_folder(folder_path=tmp, repo_id=repo_id, repo_type="dataset",
                               commit_message=f"clothflat dataset {version}")
         api.create_tag(repo_id, tag=version, repo_type="dataset")
-    except PublishError:
-        raise
-    except Exception as err:  # noqa: BLE001 - network, auth and offline errors all end here
-        raise _hub_error(err) from None
     return f"hf://datasets/{repo_id}@{version}"
 
 
 def _hub_manifest(repo_id: str, version: str) -> dict:
-    path = hf_hub_download(repo_id, MANIFEST, repo_type="dataset", revision=version)
-    return read_json(path)["files"]
+    """The checked manifest of a version on the Hub (`manifest_files`), fetched alone."""
+    with _hub_errors():
+        try:
+            path = hf_hub_download(repo_id, MANIFEST, repo_type="dataset", revision=version)
+        except RemoteEntryNotFoundError:  # offline raises LocalEntryNotFoundError: "cannot reach"
+            raise PublishError(f"{repo_id} {version} on the Hub has no {MANIFEST}") from None
+    return manifest_files(read_json(path), f"{repo_id} {version} on the Hub")
 
 
-def _hub_pull(repo_id: str, version: str, staging: Path) -> dict:
-    try:
-        snapshot_download(repo_id, repo_type="dataset", revision=version, local_dir=staging)
-    except Exception as err:  # noqa: BLE001
-        raise _hub_error(err) from None
-    manifest_path = staging / MANIFEST
-    if not manifest_path.exists():
-        raise PublishError(f"{repo_id} {version} on the Hub has no {MANIFEST}")
-    manifest = read_json(manifest_path)["files"]
-    manifest_path.unlink()
+def _hub_download(repo_id: str, version: str, staging: Path) -> None:
+    """The files of a version on the Hub into `staging` (its manifest, already read, left out)."""
+    with _hub_errors():
+        snapshot_download(repo_id, repo_type="dataset", revision=version, local_dir=staging,
+                          ignore_patterns=[MANIFEST])
     shutil.rmtree(staging / ".cache", ignore_errors=True)
-    return manifest

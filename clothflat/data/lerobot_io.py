@@ -3,6 +3,9 @@
 Each episode of `steps` pick-and-place actions is stored as `steps + 1` frames: frame t < steps holds
 observation t, the action taken there and its reward; the last frame holds the final observation, with
 `observation.is_terminal` true, a zero action and zero reward (mask it out of action losses).
+`next.stop` marks an action that was the acting policy's stop (it left the cloth alone: the scripted
+experts' no-op once the cloth is flat); a stop is not a mis-pick (`next.mispick` is false on it). Datasets
+from before clothflat 1.0 have no `next.stop` column: their stops are stored as mis-picks.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ def quiet_library_progress():
 
 
 def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int) -> dict:
-    """The LeRobot feature dict: images, action, reward, done, NC, mis-pick, acting policy, terminal flag."""
+    """The LeRobot feature dict: images, action, reward, done, NC, mis-pick, stop, acting policy, terminal flag."""
     dtype = "video" if storage == "video" else "image"
     hw = ["height", "width", "channels"]
     features = {}
@@ -66,6 +69,7 @@ def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int)
         "next.reward": {"dtype": "float32", **scalar},
         "next.done": {"dtype": "bool", **scalar},
         "next.mispick": {"dtype": "bool", **scalar},
+        "next.stop": {"dtype": "bool", **scalar},
         "observation.nc": {"dtype": "float32", **scalar},
         "observation.is_terminal": {"dtype": "bool", **scalar},
         "policy_index": {"dtype": "int64", **scalar},
@@ -75,20 +79,23 @@ def dataset_features(image_keys: tuple[str, ...], storage: str, image_size: int)
 
 class EpisodeRecord:
     """An episode's arrays as it is stepped: observations from the first, and per step the action, reward,
-    mis-pick, NC after it and the acting policy's index; `arrays()` stacks them (obs (T+1, ...), action (T, 4))."""
+    mis-pick, stop, NC after it and the acting policy's index; `arrays()` stacks them (obs (T+1, ...), action
+    (T, 4)). A stop is recorded as a stop, not as a mis-pick."""
 
     def __init__(self, image_keys: tuple[str, ...], obs: dict, info: dict):
         self.image_keys = image_keys
         self.lists: dict[str, list] = {k: [obs[k]] for k in image_keys}
-        self.lists.update(action=[], reward=[], mispick=[], nc=[info["nc"]], policy_index=[])
+        self.lists.update(action=[], reward=[], mispick=[], stop=[], nc=[info["nc"]], policy_index=[])
         self.unstable = 0
 
-    def add(self, obs: dict, action: np.ndarray, reward: float, info: dict, policy_index: int) -> None:
+    def add(self, obs: dict, action: np.ndarray, reward: float, info: dict, policy_index: int,
+            stop: bool = False) -> None:
         for k in self.image_keys:
             self.lists[k].append(obs[k])
         self.lists["action"].append(action)
         self.lists["reward"].append(reward)
-        self.lists["mispick"].append(info["mispick"])
+        self.lists["mispick"].append(bool(info["mispick"]) and not stop)
+        self.lists["stop"].append(bool(stop))
         self.lists["nc"].append(info["nc"])
         self.lists["policy_index"].append(policy_index)
         self.unstable += int(info["sim_unstable"])
@@ -106,12 +113,13 @@ def episode_frames(episode: dict, image_keys: tuple[str, ...]) -> list[dict]:
         frames.append(lerobot_frame(
             {k: episode[k][t] for k in image_keys}, np.zeros(4) if last else episode["action"][t],
             0.0 if last else episode["reward"][t], t >= steps - 1, False if last else episode["mispick"][t],
-            episode["nc"][t], last, episode["policy_index"][min(t, steps - 1)]))
+            episode["nc"][t], last, episode["policy_index"][min(t, steps - 1)],
+            False if last else episode["stop"][t]))
     return frames
 
 
 def lerobot_frame(images: dict, action, reward: float, done: bool, mispick: bool, nc: float, terminal: bool,
-                  policy_index: int) -> dict:
+                  policy_index: int, stop: bool) -> dict:
     """One frame in the layout of `dataset_features` (images as the env gives them)."""
     frame = {IMAGE_FEATURE[k]: storage_image(k, value) for k, value in images.items()}
     frame.update({
@@ -119,6 +127,7 @@ def lerobot_frame(images: dict, action, reward: float, done: bool, mispick: bool
         "next.reward": np.array([reward], np.float32),
         "next.done": np.array([bool(done)]),
         "next.mispick": np.array([bool(mispick)]),
+        "next.stop": np.array([bool(stop)]),
         "observation.nc": np.array([nc], np.float32),
         "observation.is_terminal": np.array([bool(terminal)]),
         "policy_index": np.array([policy_index], np.int64),

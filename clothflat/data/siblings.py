@@ -29,9 +29,11 @@ LAYOUT_NOTE = ("each episode is one sibling group of K + 1 frames: frame 0 holds
 LOCAL_PLACE_STD = 0.4  # a near-pick place: the pick plus this Gaussian step (pixel units)
 
 
-def candidate_actions(spec: SiblingSpec, obs: dict, info: dict, config, rng: np.random.Generator) -> np.ndarray:
+def candidate_actions(spec: SiblingSpec, obs: dict, info: dict, config,
+                      rng: np.random.Generator) -> tuple[np.ndarray, bool]:
     """The (candidates, 4) float32 actions tried at a root: the oracle's, its noisy copies, then mask picks
-    whose place is uniform (even k) or the pick plus a Gaussian step (odd k)."""
+    whose place is uniform (even k) or the pick plus a Gaussian step (odd k); and whether the oracle's
+    action is its stop."""
     oracle = make_policy("oracle", seed=int(rng.integers(2**31)), config=config)
     best = np.asarray(oracle(obs, info), dtype=np.float64)
     actions = [best]
@@ -43,7 +45,7 @@ def candidate_actions(spec: SiblingSpec, obs: dict, info: dict, config, rng: np.
         pick = rng.uniform(-1.0, 1.0, 2) if pick is None else pick
         place = rng.uniform(-1.0, 1.0, 2) if k % 2 == 0 else pick + rng.normal(0.0, LOCAL_PLACE_STD, 2)
         actions.append(np.r_[pick, place])
-    return np.clip(np.stack(actions), -1.0, 1.0).astype(np.float32)
+    return np.clip(np.stack(actions), -1.0, 1.0).astype(np.float32), oracle.stopped
 
 
 def run_group(env, policy, spec: SiblingSpec, image_keys: tuple[str, ...], obs: dict, info: dict,
@@ -53,15 +55,15 @@ def run_group(env, policy, spec: SiblingSpec, image_keys: tuple[str, ...], obs: 
     for _ in range(int(rng.integers(spec.lead_steps + 1))):
         obs, _, _, _, info = env.step(np.asarray(policy(obs, info), dtype=np.float32))
     root_state = env.get_state()
-    actions = candidate_actions(spec, obs, info, env.config, rng)
+    actions, oracle_stopped = candidate_actions(spec, obs, info, env.config, rng)
     source = ["oracle"] + ["noisy-oracle"] * spec.noisy + ["mask-random"] * (len(actions) - 1 - spec.noisy)
     record = EpisodeRecord(image_keys, obs, info)
-    for action, name in zip(actions, source):
+    for k, (action, name) in enumerate(zip(actions, source)):
         env.set_state(root_state)
         out, reward, _, _, step_info = env.step(action)
-        record.add(out, action, reward, step_info, names.index(name))
+        record.add(out, action, reward, step_info, names.index(name), stop=k == 0 and oracle_stopped)
     group = record.arrays()
-    root = {"action": np.zeros((1, 4), np.float32), "reward": [0.0], "mispick": [False],
+    root = {"action": np.zeros((1, 4), np.float32), "reward": [0.0], "mispick": [False], "stop": [False],
             "policy_index": [names.index(source[0])]}  # frame 0 (the root) took no action
     for key, first in root.items():
         group[key] = np.concatenate([np.asarray(first, dtype=group[key].dtype), group[key]])
@@ -71,5 +73,5 @@ def run_group(env, policy, spec: SiblingSpec, image_keys: tuple[str, ...], obs: 
 def sibling_frames(group: dict, image_keys: tuple[str, ...]) -> list[dict]:
     """LeRobot frames of one group in the sibling layout."""
     return [lerobot_frame({key: group[key][k] for key in image_keys}, group["action"][k], group["reward"][k], k > 0,
-                          group["mispick"][k], group["nc"][k], k > 0, group["policy_index"][k])
+                          group["mispick"][k], group["nc"][k], k > 0, group["policy_index"][k], group["stop"][k])
             for k in range(len(group["action"]))]

@@ -7,8 +7,15 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 
 
-PHYSICS = ("v2", "v2-fast", "v1", "v1-fast")  # the names of the physics presets (ClothConfig.for_physics)
-DEFAULT_PHYSICS = "v2"
+# The task presets (ClothConfig.for_physics): physics and camera framing. Task v3 is physics v2 seen at the
+# paper's framing (FRAMINGS["paper"]); v2 and v1 are the earlier tasks at the close framing, so a record that
+# names "v2" or "v1" (written before framings had names) names its task correctly.
+PHYSICS = ("v3", "v3-fast", "v2", "v2-fast", "v1", "v1-fast")
+DEFAULT_PHYSICS = "v3"
+# Half the viewed square's side (m). "paper": the flat 0.3 m cloth's half side is 0.306 in pixel space, as the
+# authors' 0.4 m fabric under their 45-degree camera at 1.5 m (about 0.31); "close": clothflat before 1.0
+# (0.55: the flat cloth fills 30% of the image and its corners reach the border).
+FRAMINGS = {"paper": 0.49, "close": 0.2727}
 # Names that results and banks recorded before the physics had versions: the old default and fast presets.
 LEGACY_PHYSICS = {"safe": "v1", "fast": "v1-fast"}
 _TYPE_NAMES = {"float": "a finite number", "int": "an integer", "bool": "true or false",
@@ -81,7 +88,7 @@ class ClothConfig:
 
     # Camera (top-down, orthographic)
     image_size: int = 64
-    view_half_extent: float = 0.2727  # half the side of the viewed square (m): flat cloth spans +-0.55
+    view_half_extent: float = 0.49  # half the side of the viewed square (m): FRAMINGS["paper"], flat cloth +-0.31
 
     # Episode
     max_steps: int = 20
@@ -151,15 +158,21 @@ class ClothConfig:
 
     @classmethod
     def for_physics(cls, physics: str = DEFAULT_PHYSICS, **fields) -> "ClothConfig":
-        """The physics preset `physics` ('v2' the default, 'v2-fast', 'v1', 'v1-fast'; the legacy names
-        'safe' and 'fast' mean 'v1' and 'v1-fast'), with other `fields` set; another name is refused."""
+        """The task preset `physics` ('v3' the default: physics v2 at the paper's framing; 'v2' and 'v1' at
+        the close framing; each with a '-fast' twin; the legacy names 'safe' and 'fast' mean 'v1' and
+        'v1-fast'), with other `fields` set; another name is refused."""
         return cls(**{**physics_settings(physics), **fields})
 
     @property
     def physics(self) -> str:
-        """The name of the physics preset whose settings this config has, or 'custom'."""
-        mine = {name: getattr(self, name) for name in PHYSICS_FIELDS}
+        """The name of the task preset (physics and framing) whose settings this config has, or 'custom'."""
+        mine = {name: getattr(self, name) for name in TASK_FIELDS}
         return next((name for name in PHYSICS if physics_settings(name) == mine), "custom")
+
+    @property
+    def framing(self) -> str:
+        """The name of the camera framing (a key of FRAMINGS), or 'custom'."""
+        return next((name for name, half in FRAMINGS.items() if half == self.view_half_extent), "custom")
 
     def safe(self) -> "ClothConfig":
         """The same scene with its safe_* physics settings as its main ones."""
@@ -190,16 +203,35 @@ _V1 = {"self_collision": False, "cloth_condim": 3, "timestep": 0.005, "solver_it
        "solver_tolerance": 1e-4, "noslip_iterations": 2, "ccd_iterations": 35, "ccd_tolerance": 1e-6,
        "safe_timestep": 0.005, "safe_solver_iterations": 30, "safe_noslip_iterations": 2}
 _V2 = {name: getattr(ClothConfig, name) for name in PHYSICS_FIELDS}  # the dataclass defaults
-_PRESETS = {"v2": _V2, "v2-fast": {**_V2, "timestep": 0.02, "solver_iterations": 6}, "v1": _V1,
-            "v1-fast": {**_V1, "timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0}}
+_V2_FAST = {**_V2, "timestep": 0.02, "solver_iterations": 6}
+_V1_FAST = {**_V1, "timestep": 0.01, "solver_iterations": 10, "noslip_iterations": 0}
+TASK_FIELDS = (*PHYSICS_FIELDS, "view_half_extent")
+_PAPER, _CLOSE = ({"view_half_extent": FRAMINGS[name]} for name in ("paper", "close"))
+_PRESETS = {"v3": {**_V2, **_PAPER}, "v3-fast": {**_V2_FAST, **_PAPER}, "v2": {**_V2, **_CLOSE},
+            "v2-fast": {**_V2_FAST, **_CLOSE}, "v1": {**_V1, **_CLOSE}, "v1-fast": {**_V1_FAST, **_CLOSE}}
 
 
 def physics_settings(physics: str) -> dict:
-    """The physics fields of the preset `physics` (a legacy name is read as its versioned one)."""
+    """The physics and framing fields of the task preset `physics` (a legacy name is read as its versioned
+    one)."""
     name = LEGACY_PHYSICS.get(physics, physics)
     if name not in _PRESETS:
         raise ValueError(f"physics {physics!r}: choose one of {', '.join(PHYSICS)}")
     return dict(_PRESETS[name])
+
+
+def task_framing(task: str | None) -> str:
+    """The camera framing of a task preset ('custom' for another name); None (a record from before tasks had
+    framings) is 'close'."""
+    if task is None:
+        return "close"
+    return ClothConfig.for_physics(task).framing if physics_name_or_none(task) else "custom"
+
+
+def physics_name_or_none(physics: str) -> str | None:
+    """The versioned name of a task preset, or None for a name that is none."""
+    name = LEGACY_PHYSICS.get(physics, physics)
+    return name if name in _PRESETS else None
 
 
 def physics_name(physics: str) -> str:

@@ -21,11 +21,16 @@ BANK_FORMAT_VERSION = "1.0.0"
 DEFAULT_TIER_BINS: tuple[tuple[float, float], ...] = ((0.9, 1.0), (0.65, 0.85), (0.55, 0.65), (0.4, 0.45), (0.0, 0.35))
 UNTIERED = -1
 BANKS = Path(__file__).parent / "banks"  # the packaged banks: 1,000 states each, seed 0, one per physics
+# Task v3 plays v2's states: the same physics and crumple, the cloth centred under the camera; a state is
+# vertex positions on the table, and NC and tiers are measured there, so only the camera's view differs.
+BANK_OF_TASK = {"v3": "v2"}
 
 
 def packaged_bank(physics: str = DEFAULT_PHYSICS) -> Path:
-    """The packaged bank built at `physics` ('v1' and 'v1-fast' share v1's bank, 'v2' and 'v2-fast' v2's)."""
-    return BANKS / f"default-{physics_name(physics).split('-')[0]}.npz"
+    """The packaged bank of the task `physics` ('v1' and 'v1-fast' share v1's bank; 'v2', 'v3' and their
+    '-fast' twins v2's)."""
+    task = physics_name(physics).split("-")[0]
+    return BANKS / f"default-{BANK_OF_TASK.get(task, task)}.npz"
 
 
 def assign_tier(nc: float, bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS) -> int:

@@ -10,9 +10,9 @@ import numpy as np
 import clothflat
 from clothflat.cluster import init_ray
 from clothflat.env import load_states
-from clothflat.env.config import DEFAULT_PHYSICS, physics_name
+from clothflat.env.config import DEFAULT_PHYSICS, physics_name, task_framing
 from clothflat.eval.report import markdown_table, plot_results, summarise
-from clothflat.eval.runner import make_actor, run_episodes, select_states
+from clothflat.eval.runner import check_model_task, checkpoint_dir, make_actor, run_episodes, select_states
 from clothflat.threads import worker_pool
 
 
@@ -52,6 +52,9 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
             raise ValueError(f"{name}={value}: at least {least}")
     physics = physics_name(physics)  # refuses an unknown name before any work
     check_device(device)
+    model_dir = checkpoint_dir(policy)
+    if model_dir is not None:
+        check_model_task(model_dir, physics)
     actor = make_actor(policy, seed, device, **overrides)  # refuses a bad policy or option before any work
     bank = load_states(states, physics)
     indices = select_states(bank, episodes)
@@ -78,6 +81,7 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
         "policy": policy,
         "config": {"states": states, "episodes": len(indices), "steps": steps, "seed": seed, "overrides": overrides,
                    "bank_hash": bank.meta.get("hash"), "clothflat_version": clothflat.__version__, "physics": physics,
+                   "task": physics, "framing": task_framing(physics),
                    "machine": machine()},
         "transition_parameters": getattr(actor, "parameters", None),
         "summary": summarise(episodes_out),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from clothflat.data.view import IMAGE as VIEW_IMAGE
 from clothflat.data.view import STATE as VIEW_STATE
 from clothflat.data.view import view_state
 from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
-from clothflat.env.config import DEFAULT_PHYSICS
+from clothflat.env.config import DEFAULT_PHYSICS, physics_name_or_none, task_framing
 from clothflat.experts import POLICIES, make_policy
 from clothflat.jsonfiles import read_json
 from clothflat.policies import DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy, SLACPolicy
@@ -170,6 +171,22 @@ def checkpoint_dir(spec: str) -> Path | None:
         raise ValueError(f"{spec!r} is no checkpoint (no config.json in {path}): give a run's folder, its "
                          f"checkpoints/<step> or pretrained_model, or pretrained:NAME")
     return path
+
+
+def check_model_task(model_dir: Path, task: str) -> None:
+    """Refuse a checkpoint trained at another camera framing than the task `task`'s: its pixels and actions
+    mean other places on the table. A checkpoint that records no task (one from before clothflat 1.0, or a
+    stock LeRobot one) is taken as trained at the close framing of those versions, with a warning; one of
+    the same framing at other physics (v1 and v2) is evaluated with a warning."""
+    trained = read_json(Path(model_dir) / "config.json").get("trained_task")
+    framing, mine = task_framing(trained), task_framing(task)
+    said = f"task {trained}" if trained else "no task (a checkpoint from before clothflat 1.0: the close framing)"
+    if "custom" not in (framing, mine) and framing != mine:
+        raise ValueError(f"{model_dir} was trained at {said}, {framing} framing; task {task} is seen at the {mine} "
+                         f"framing, where its images and actions mean other places: evaluate it with "
+                         f"--task {'v2' if framing == 'close' else 'v3'} (or train it on data of task {task})")
+    if trained is None or physics_name_or_none(trained) != physics_name_or_none(task):
+        warnings.warn(f"{model_dir} records {said}; evaluating it at task {task}", stacklevel=2)
 
 
 def make_actor(spec: str, seed: int, device: str = "cpu", /, **overrides):

@@ -9,10 +9,12 @@ class CornerPullPolicy:
     """Pick the visible corner that lies closest to the cloth's centre and pull it outwards.
 
     The place point lies on the line from the mask's centroid through the corner, at `reach` (pixel
-    units) from the centroid: about the half-diagonal of the flat cloth in the default camera.
+    units) from the centroid: about the half-diagonal of the flat cloth at task v3's framing (0.43).
     """
 
-    def __init__(self, seed: int = 0, reach: float = 0.8, noise: float = 0.0):
+    stopped = False  # it never stops
+
+    def __init__(self, seed: int = 0, reach: float = 0.44, noise: float = 0.0):
         self.rng = np.random.default_rng(seed)
         self.reach = reach
         self.noise = noise

@@ -43,4 +43,5 @@ class MixPolicy(Expert):
         if self.active_name is None or self.rng.random() < self.switch_p:
             self.active_name = MIX_NAMES[self.rng.integers(len(MIX_NAMES))]
             self.members[self.active_name].reset()
-        return self.finish(self.members[self.active_name](obs, info))
+        member = self.members[self.active_name]
+        return self.finish(member(obs, info), stop=member.stopped)

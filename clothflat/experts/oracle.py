@@ -22,7 +22,7 @@ class OraclePolicy(Expert):
     Then covered corners are dug out through vertices up to `reveal_rings` grid steps away, then interior
     vertices follow. A vertex whose last move gained less than `min_gain` of its error is tried last for
     `tabu_steps` steps (something else holds it back). At NC >= `stop_nc` with all corners visible, or
-    with nothing left to move, it returns a no-op: a mis-pick far from the cloth.
+    with nothing left to move, it stops: a no-op far from the cloth (`stopped`).
     """
 
     def __init__(self, seed: int = 0, config: ClothConfig | None = None, noise: float = 0.0, scale: float = 1.08,

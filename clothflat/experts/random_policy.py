@@ -8,6 +8,8 @@ import numpy as np
 class RandomPolicy:
     """Pick and place uniformly in [-1, 1]^2 each."""
 
+    stopped = False  # it never stops
+
     def __init__(self, seed: int = 0):
         self.rng = np.random.default_rng(seed)
 

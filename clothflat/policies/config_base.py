@@ -18,6 +18,9 @@ class WindowPolicyConfig(PreTrainedConfig):
     `input_keys` and `output_keys`, and register themselves with `PreTrainedConfig.register_subclass`."""
 
     n_obs_steps: int = 1
+    # The task of the data it was trained on (a ClothConfig.for_physics name: physics and camera framing),
+    # set by `clothflat train`; None: a checkpoint from before clothflat 1.0, trained at the close framing.
+    trained_task: str | None = None
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.IDENTITY,
                                  "ENV": NormalizationMode.IDENTITY, "ACTION": NormalizationMode.IDENTITY}

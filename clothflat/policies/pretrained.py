@@ -8,11 +8,40 @@ from pathlib import Path
 PREFIX = "pretrained:"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 # names that shipped earlier under another name: old name -> (its weights' name now, since which version)
-# (cpu-small-60min was renamed cpu-small in 0.6.0, and that cpu-small-v1 in 0.7.0)
+# (cpu-small-60min was renamed cpu-small in 0.6.0, and that cpu-small-v1 in 0.7.0, dropped in 1.0.0; cpu-small
+# of 0.7.0-0.9.0, trained at task v2, is cpu-small-close since 1.0.0, where cpu-small names a model of task v3)
 RENAMED = {"cpu-small-60min": ("cpu-small-v1", "0.7.0")}
 # names that shipped earlier and were dropped: name -> the version that dropped it (its folder, card included,
 # stays in git history)
-RETIRED = {"cpu-small-rgb": "0.7.0"}
+RETIRED = {"cpu-small-rgb": "0.7.0", "cpu-small-v1": "1.0.0", "cpu-small-screen": "1.0.0"}
+
+
+# what a model folder may hold: weights and processor states, configs, its card; never a pickle (.pt, .bin, .pkl,
+# .ckpt), which can run code when loaded
+MODEL_FILES = (".safetensors", ".json", ".md")
+
+
+def check_model_folder(folder: str | Path) -> Path:
+    """`folder`, if its files are safetensors, JSON and a card only; any other file (a pickle such as `model.pt`
+    or `pytorch_model.bin` first of all) is refused by name before anything in the folder is read."""
+    folder = Path(folder)
+    for path in sorted(folder.iterdir()):
+        if path.is_file() and path.suffix not in MODEL_FILES:
+            raise ValueError(f"model folder {folder} holds {path.name}: clothflat loads only safetensors and JSON "
+                             f"({', '.join(MODEL_FILES)} files), never a pickle, which can run code when loaded; "
+                             "remove the file or convert the weights to model.safetensors")
+    return folder
+
+
+class SafetensorsOnly:
+    """A policy mixin, listed before PreTrainedPolicy: `from_pretrained` of a local folder runs
+    `check_model_folder` on it first."""
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, **kwargs):
+        if Path(pretrained_name_or_path).is_dir():
+            check_model_folder(pretrained_name_or_path)
+        return super().from_pretrained(pretrained_name_or_path, **kwargs)
 
 
 def shipped_models() -> list[str]:
@@ -35,7 +64,9 @@ def resolve_pretrained(spec: str) -> Path:
     if name not in shipped:
         why = ""
         if name in RENAMED:
-            why = f" (now {PREFIX}{RENAMED[name][0]}, since clothflat {RENAMED[name][1]})"
+            new, since = RENAMED[name]
+            gone = f"; dropped in clothflat {RETIRED[new]}" if new in RETIRED else ""
+            why = f" (now {PREFIX}{new}, since clothflat {since}{gone})"
         elif name in RETIRED:
             why = (f" (dropped in clothflat {RETIRED[name]}; its folder and card are in git history: "
                    f"git log --diff-filter=D -- clothflat/pretrained/{name})")

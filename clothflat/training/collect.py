@@ -17,7 +17,8 @@ import torch
 
 from clothflat.data.cache import SequenceCache
 from clothflat.data.lerobot_io import EpisodeRecord, observation_to_lerobot
-from clothflat.env import ClothFlattenEnv, load_states
+from clothflat.env import ClothConfig, ClothFlattenEnv, load_states
+from clothflat.env.config import DEFAULT_PHYSICS
 
 PLANNER_POLICY_INDEX = -1  # the policy_index of collected frames (no scripted policy)
 SAVED = "collected.npz"  # the collected episodes, in a checkpoint's training_state
@@ -80,11 +81,12 @@ def round_states(bank, episodes: int, seed: int, round_index: int) -> list[int]:
 
 @torch.no_grad()
 def collect_round(policy, episodes: int, steps: int, seed: int, round_index: int, image_keys: tuple[str, ...],
-                  states: str = "dev") -> tuple[list[dict], dict]:
-    """Act `episodes` episodes of `steps` steps with `policy`'s planner (in eval mode, restored after);
-    returns the EpisodeRecord arrays and a summary (seconds, mean NC at the start and the end)."""
+                  states: str = "dev", task: str = DEFAULT_PHYSICS) -> tuple[list[dict], dict]:
+    """Act `episodes` episodes of `steps` steps with `policy`'s planner (in eval mode, restored after) at
+    `task` (that of the training data) from its bank's `states`; returns the EpisodeRecord arrays and a
+    summary (seconds, mean NC at the start and the end)."""
     began = time.perf_counter()
-    bank, env = load_states(states), ClothFlattenEnv()
+    bank, env = load_states(states, task), ClothFlattenEnv(ClothConfig.for_physics(task))
     was_training = policy.training
     policy.eval()
     stop_gain, policy.config.stop_gain = policy.config.stop_gain, None  # collect the planner's own moves

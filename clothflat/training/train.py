@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.env.config import ClothConfig, task_framing
 from clothflat.jsonfiles import read_json
 from clothflat.training import distributed
 from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
@@ -58,6 +59,22 @@ def dataset_layout(root: Path) -> str:
     if not meta.exists():
         raise FileNotFoundError(f"{root} has no {CLOTHFLAT_META}: not a complete clothflat dataset")
     return read_json(meta).get("layout", "sequence")
+
+
+def dataset_task(root: Path, siblings_root: Path | str | None = None) -> str:
+    """The task (a ClothConfig.for_physics name, or 'custom') that a dataset was simulated at; a sibling
+    dataset of another camera framing than `root`'s is refused, naming both."""
+    def task_of(folder) -> str:
+        return ClothConfig.from_record(read_json(Path(folder) / CLOTHFLAT_META)["cloth_config"]).physics
+
+    task = task_of(root)
+    if siblings_root:
+        other = task_of(siblings_root)
+        if task_framing(other) != task_framing(task):
+            raise ValueError(f"--siblings_root={siblings_root} was made at task {other} ({task_framing(other)} "
+                             f"framing), --dataset.root={root} at task {task} ({task_framing(task)} framing): "
+                             f"their images and actions mean other places; generate both at one task")
+    return task
 
 
 def make_policy(config, device: str):
@@ -122,6 +139,9 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
 
     root = Path(cfg.dataset_root)
     out = Path(cfg.output_dir)
+    if dataset_layout(root) != "sequence":
+        raise ValueError(f"--dataset.root={root} holds sibling groups, not sequences: pass it as --siblings_root")
+    task = cfg.policy.trained_task = dataset_task(root, cfg.siblings_root)
     device = distributed.rank_device(device or cfg.policy.device or "cpu")
     last = out / CHECKPOINTS / "last"
     start = 0
@@ -153,8 +173,6 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     optimizer = preset.build(policy.get_optim_params())
     if cfg.resume:
         optimizer = load_optimizer_state(optimizer, last / "training_state")
-    if dataset_layout(root) != "sequence":
-        raise ValueError(f"--dataset.root={root} holds sibling groups, not sequences: pass it as --siblings_root")
     if cfg.siblings_root and dataset_layout(Path(cfg.siblings_root)) != "siblings":
         raise ValueError(f"--siblings_root={cfg.siblings_root} is not a sibling dataset (datasets/siblings.yaml)")
     if world > 1 and not main:
@@ -191,7 +209,8 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             raise ValueError(f"--resume from update {start} with collect_start={cfg.collect_start}: {saved} is "
                              "missing, so the episodes collected before it cannot be restored")
         elif start == cfg.collect_start:  # a checkpoint of a run without collection: its first round is due now
-            records, first_round = collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys)
+            records, first_round = collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed, 0, keys,
+                                                 task=task)
             collected.add(records)
             log.write(json.dumps({"step": start, "round": 0, **first_round}) + "\n")
 
@@ -248,7 +267,7 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
             if collected is not None and done >= cfg.collect_start and (done - cfg.collect_start) % cfg.collect_every == 0:
                 round_index = (done - cfg.collect_start) // cfg.collect_every
                 records, summary = collect_round(policy, cfg.collect_episodes, cfg.collect_steps, cfg.seed,
-                                                 round_index, keys)
+                                                 round_index, keys, task=task)
                 collected.add(records)
                 log.write(json.dumps({"step": done, "round": round_index, **summary}) + "\n")
                 if done < cfg.steps:  # the next batch was drawn before this round: draw it again with it

@@ -78,23 +78,15 @@ def _copy_with_actions(dataset, out, change):
     return out
 
 
-def test_actions_outside_the_box_or_not_finite_are_found(dataset, tmp_path):
+def test_a_dataset_the_check_fails_is_not_published(dataset, tmp_path):
     def stretch(a):
         a[0, 0] = 1.7
         return a
 
-    def poison(a):
-        a[3, 1] = np.nan
-        return a
-
     outside = _copy_with_actions(dataset, tmp_path / "outside", stretch)
-    assert "1 action values outside [-1, 1]" in check_dataset(outside)["problems"]
-    with pytest.raises(PublishError, match=r"outside \[-1, 1\]"):
+    with pytest.raises(PublishError, match=r"episode 0, frame 0, action: \[1.7, .*\] outside \[-1, 1\]"):
         push(outside, "lab/unit", "v0.1.0", remote=str(tmp_path / "mirror"))
     assert not (tmp_path / "mirror").exists()  # nothing published
-    poisoned = _copy_with_actions(dataset, tmp_path / "nan", poison)
-    with pytest.raises(ValueError, match="non-finite action .*frame 3, episode 0"):
-        build_cache(poisoned)  # a NaN would otherwise surface deep inside training
 
 
 def test_a_dataset_missing_its_data_is_named_not_fetched_from_the_hub(dataset, tmp_path, capsys):

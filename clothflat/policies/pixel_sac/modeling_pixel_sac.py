@@ -18,6 +18,7 @@ from clothflat.policies.pixel_sac.configuration_pixel_sac import PixelSACConfig
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
 from clothflat.policies.planet_clothpick.rssm import mlp_head
 from clothflat.policies.planet_clothpick.world_model import to_model_images
+from clothflat.policies.pretrained import SafetensorsOnly
 
 ACTION_DIM = 4
 LOG_STD_RANGE = (-10.0, 2.0)
@@ -94,7 +95,7 @@ def follow(target: nn.Module, online: nn.Module, tau: float) -> None:
             tp.lerp_(p, tau)
 
 
-class PixelSACPolicy(PreTrainedPolicy):
+class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
     """SAC from pixels with DrQ's augmented targets or CURL's contrastive encoder loss."""
 
     config_class = PixelSACConfig

@@ -17,6 +17,7 @@ from clothflat.planning import CEMConfig, cem_plan, on_mask
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
 from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights, WorldModel, to_model_images
+from clothflat.policies.pretrained import SafetensorsOnly
 
 MM_PER_M = 1000.0
 SIBLINGS = "siblings."  # the prefix of a training batch's sibling-group keys
@@ -170,7 +171,7 @@ class OneStepScorer:
         return self.view_rewards(actions[:, 0][None])[0]
 
 
-class PlaNetClothPickPolicy(PreTrainedPolicy):
+class PlaNetClothPickPolicy(SafetensorsOnly, PreTrainedPolicy):
     """The RSSM world model; `forward` returns its training loss, `select_action` plans with CEM."""
 
     config_class = PlaNetClothPickConfig

@@ -17,6 +17,7 @@ from clothflat.policies.pixel_sac.modeling_pixel_sac import ACTION_DIM, TanhGaus
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, observed_mask
 from clothflat.policies.planet_clothpick.rssm import ConvDecoder, ConvEncoder, mlp_head
 from clothflat.policies.planet_clothpick.world_model import to_model_images
+from clothflat.policies.pretrained import SafetensorsOnly
 from clothflat.policies.slac.configuration_slac import SLACConfig
 
 
@@ -100,7 +101,7 @@ class SLACModel(nn.Module):
         return terms, z, step
 
 
-class SLACPolicy(PreTrainedPolicy):
+class SLACPolicy(SafetensorsOnly, PreTrainedPolicy):
     """SLAC's latent model and SAC on its latents."""
 
     config_class = SLACConfig
