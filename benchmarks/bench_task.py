@@ -9,6 +9,8 @@ oracle how far the flattened cloth reaches in pixel space (max |x|, |y| of its v
 
     python benchmarks/bench_task.py [--tasks v3 v2] [--policies oracle random ...] [--crumples 12]
         [--steps 20] [--seed 900001] [--workers 2] [--json FILE]
+
+Default: the scripted policies of the data recipes and the Wrinkle heuristic, 12 crumples, 20 steps.
 """
 
 from __future__ import annotations
@@ -18,13 +20,14 @@ import json
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+from tqdm import tqdm
 
 from clothflat.env import ClothConfig, ClothFlattenEnv
 from clothflat.env.camera import world_to_pixel
 from clothflat.env.rewards import LARGE_ACTION, paper_reward
 from clothflat.experts import make_policy
 
-DATA_POLICIES = ("oracle", "noisy-oracle", "fold-diagonal", "random", "corner", "mix", "small-drag", "wrinkle")
+DATA_POLICIES = ("oracle", "noisy-oracle", "fold-diagonal-0", "random", "corner", "mix", "small-drag", "wrinkle")
 FLAT_NC = 0.95
 
 
@@ -32,8 +35,10 @@ def play(args: tuple) -> dict:
     """Worker: one crumple of seed `seed` played by `policy` at `task` for `steps` steps."""
     task, policy_name, seed, steps = args
     env = ClothFlattenEnv(ClothConfig.for_physics(task, max_steps=steps))
-    policy = make_policy(policy_name, seed=seed, config=env.config) if _takes_config(policy_name) \
-        else make_policy(policy_name, seed=seed)
+    name, params = policy_spec(policy_name)
+    if _takes_config(name):
+        params["config"] = env.config
+    policy = make_policy(name, seed=seed, **params)
     obs, info = env.reset(seed=seed)
     nc, moves, rewards, mispicks, stops, reach = [info["nc"]], [], [], 0, 0, 0.0
     for _ in range(steps):
@@ -52,6 +57,16 @@ def play(args: tuple) -> dict:
     env.close()
     return {"task": task, "policy": policy_name, "nc": nc, "moves": moves, "rewards": rewards,
             "mispicks": mispicks, "stops": stops, "reach": reach}
+
+
+def policy_spec(spec: str) -> tuple[str, dict]:
+    """`NAME` or `NAME:KEY=VALUE,...` (values as JSON, e.g. `oracle:angle_step=1.5708`) -> name, parameters."""
+    name, _, rest = spec.partition(":")
+    params = {}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        params[key] = json.loads(value)
+    return name, params
 
 
 def _takes_config(name: str) -> bool:
@@ -83,7 +98,8 @@ def summarise(episodes: list[dict], steps: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=["v3", "v2"])
-    parser.add_argument("--policies", nargs="+", default=list(DATA_POLICIES))
+    parser.add_argument("--policies", nargs="+", default=list(DATA_POLICIES),
+                        help="NAME or NAME:KEY=VALUE,... (e.g. oracle:angle_step=1.5708, the axis-aligned oracle)")
     parser.add_argument("--crumples", type=int, default=12)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--seed", type=int, default=900001, help="the first crumple's seed (banks use 0-2027)")
@@ -92,7 +108,7 @@ def main() -> None:
     args = parser.parse_args()
     jobs = [(t, p, args.seed + k, args.steps) for t in args.tasks for p in args.policies for k in range(args.crumples)]
     with ProcessPoolExecutor(args.workers) as pool:
-        episodes = list(pool.map(play, jobs))
+        episodes = list(tqdm(pool.map(play, jobs), total=len(jobs), desc="episodes", unit="ep"))
     rows = []
     print("| task | policy | moves | moves past 0.7 | mean paper reward of moves | mis-pick | stop | NC gain / move "
           "| NC0 | NC@10 | NC@20 | flat cloth's reach |")

@@ -2,7 +2,7 @@
 
 import gymnasium as _gym
 
-__version__ = "0.9.0"
+__version__ = "1.0.0"
 
 if "clothflat/ClothFlatten-v0" not in _gym.registry:
     _gym.register(id="clothflat/ClothFlatten-v0", entry_point="clothflat.env.gym_env:ClothFlattenEnv",

@@ -382,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="planner overrides for checkpoints, e.g. population=1000 iterations=30 mask_source=none")
     ev.set_defaults(func=_eval)
     rep = sub.add_parser("report", help="lay several eval results side by side")
-    rep.add_argument("results", nargs="+", help="result.json files of clothflat eval")
+    rep.add_argument("results", nargs="+", help="result.json files of clothflat eval (or gzip-compressed, .json.gz)")
     rep.add_argument("--paper", action="store_true", help="add the paper's reported rows")
     rep.add_argument("--paired", action="store_true",
                      help="add each result's paired NC difference from the first, ± its standard error")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gzip
 import json
+import zlib
 from pathlib import Path
 
 
@@ -29,14 +31,15 @@ def _unique_keys(pairs: list) -> dict:
 
 
 def read_json(path: str | Path):
-    """The JSON value in `path`; a missing, unreadable or malformed file (a key given twice included)
-    raises an error naming it."""
+    """The JSON value in `path`, gzip-compressed where its name ends in .gz; a missing, unreadable or
+    malformed file (a key given twice included) raises an error naming it."""
     path = Path(path)
     if not path.is_file():
         raise _not_a_file(path)
     try:
-        return json.loads(path.read_text(), object_pairs_hook=_unique_keys)
-    except (UnicodeDecodeError, ValueError) as err:  # JSONDecodeError is a ValueError
+        text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
+        return json.loads(text, object_pairs_hook=_unique_keys)
+    except (UnicodeDecodeError, ValueError, gzip.BadGzipFile, EOFError, zlib.error) as err:  # JSONDecodeError too
         raise ValueError(f"{path} is not valid JSON: {err}") from None
 
 

@@ -9,10 +9,10 @@
 # (states per bank, default all 100), JOBS (trainings or evaluations at a time, 2), THREADS (torch threads per
 # training, 1; 2 makes a lone run faster, with the same updates), EXPERTS (the scripted rows, "oracle wrinkle").
 # A run is trained into $OUT/runs/<variant>-s<seed> and a row evaluated into $OUT/<bank>/<row>/; the row's
-# per-state result is kept, compact, in RESULTS/<bank>/<row>.json (docs/variants-results, tracked in git: the
-# paired tables need every row's states, and outputs/ does not outlive a checkout). A row is skipped when its
-# result is there, and a run when all its rows are (a run cut short is resumed), so a rerun continues where an
-# earlier one stopped; a run made elsewhere joins the table when linked into $OUT/runs/.
+# per-state result is kept, compact and gzip-compressed, in RESULTS/<bank>/<row>.json.gz (docs/variants-results,
+# tracked in git: the paired tables need every row's states, and outputs/ does not outlive a checkout). A row is
+# skipped when its result is there, and a run when all its rows are (a run cut short is resumed), so a rerun
+# continues where an earlier one stopped; a run made elsewhere joins the table when linked into $OUT/runs/.
 set -euo pipefail
 out="${OUT:-outputs/variants}"; data="${DATA:-datasets/generated/small-half-v2}"
 siblings="${SIBLINGS:-datasets/generated/siblings-v2.1}"; steps="${STEPS:-8280}"; threads="${THREADS:-1}"
@@ -36,7 +36,7 @@ parse_run() {  # VARIANT[:SEED] -> variant, seed, the run's name VARIANT-sSEED, 
 }
 evaluated() {  # whether every row of the parsed run has its result on both banks
   local bank r
-  for bank in v2-eval v2-heldout; do for r in "${rows[@]}"; do [ -f "$results/$bank/$r.json" ] || return 1; done; done
+  for bank in v2-eval v2-heldout; do for r in "${rows[@]}"; do [ -f "$results/$bank/$r.json.gz" ] || return 1; done; done
 }
 slot() { while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done; }  # at most $jobs at a time
 train=()  # the runs to train: not the shipped one, nor one whose rows are all evaluated or that is trained
@@ -67,12 +67,11 @@ evaluate() {  # bank row label checkpoint [planner overrides, one word: "KEY=VAL
   local dir="$out/$1/$2" states=eval extra=() words
   [ "$1" = v2-heldout ] && states="$heldout:eval"
   if [ -n "${5:-}" ]; then read -ra words <<< "$5"; extra=(--planner "${words[@]}"); fi
-  [ -f "$results/$1/$2.json" ] && return 0
+  [ -f "$results/$1/$2.json.gz" ] && return 0
   mkdir -p "$dir" "$results/$1"
   if clothflat eval --policy "$4" --states "$states" ${EPISODES:+--episodes "$EPISODES"} --steps 20 --workers 1 \
     --label "$3" --out "$dir" "${extra[@]}" > "$dir/eval.log" 2>&1; then
-    python -c 'import json, sys; json.dump(json.load(open(sys.argv[1])), open(sys.argv[2], "w"), separators=",:")' \
-      "$dir/result.json" "$results/$1/$2.json"
+    python scripts/pack_result.py "$dir/result.json" "$results/$1/$2.json.gz"
   else
     echo "evaluation $1/$2 failed: see $dir/eval.log"
   fi
@@ -99,16 +98,16 @@ wait
 for bank in v2-eval v2-heldout; do  # D2D first: every other row's paired difference from it (the first finding)
   files=()  # then the paper's order, each variant's seeds and -fm rows together, the experts, anything else
   for stem in d2d rgb2rgb rgbd2rgbd rgb2mask d2mask d2rgb oracle wrinkle; do
-    for f in "$results/$bank/$stem".json "$results/$bank/$stem"-fm.json "$results/$bank/$stem"-s*.json; do
+    for f in "$results/$bank/$stem".json.gz "$results/$bank/$stem"-fm.json.gz "$results/$bank/$stem"-s*.json.gz; do
       [ -f "$f" ] && files+=("$f")
     done
   done
-  for f in "$results/$bank"/*.json; do [[ -f "$f" && " ${files[*]} " != *" $f "* ]] && files+=("$f"); done
+  for f in "$results/$bank"/*.json.gz; do [[ -f "$f" && " ${files[*]} " != *" $f "* ]] && files+=("$f"); done
   [ "${#files[@]}" -gt 0 ] || continue
   clothflat report --by-tier --paired --paper "${files[@]}" --out "$out/report-$bank" > /dev/null
-  for twin in "$results/$bank"/*-fm.json; do  # the second finding: each -fm row against its env-mask twin
-    [ -f "$twin" ] && [ -f "${twin%-fm.json}.json" ] && clothflat report --paired "${twin%-fm.json}.json" "$twin" \
-      --out "$out/report-$bank-$(basename "$twin" .json)" > /dev/null
+  for twin in "$results/$bank"/*-fm.json.gz; do  # the second finding: each -fm row against its env-mask twin
+    [ -f "$twin" ] && [ -f "${twin%-fm.json.gz}.json.gz" ] && clothflat report --paired "${twin%-fm.json.gz}.json.gz" \
+      "$twin" --out "$out/report-$bank-$(basename "$twin" .json.gz)" > /dev/null
   done
 done
 echo "tables: $out/report-v2-eval/report.md, $out/report-v2-heldout/report.md and $out/report-*-fm/report.md"

@@ -1,4 +1,7 @@
-"""clothflat.jsonfiles: reads whose errors name the file (and the line), atomic writes."""
+"""clothflat.jsonfiles: reads whose errors name the file (and the line), gzip-compressed JSON read alike,
+atomic writes."""
+
+import gzip
 
 import pytest
 
@@ -24,6 +27,16 @@ def test_round_trip_and_errors_name_the_file(tmp_path):
         read_json(tmp_path / "none.json")
     with pytest.raises(IsADirectoryError, match="is a folder, not a file"):
         read_json(tmp_path)
+
+
+def test_gzip_compressed_json_is_read_and_a_damaged_one_named(tmp_path):
+    path = tmp_path / "a.json.gz"
+    path.write_bytes(gzip.compress(b'{"a": [1, 2]}'))
+    assert read_json(path) == {"a": [1, 2]}
+    for damaged in (gzip.compress(b'{"a": [1, 2]}')[:-6], b"not gzip", gzip.compress(b'{"a": ')):
+        path.write_bytes(damaged)
+        with pytest.raises(ValueError, match=rf"{path} is not valid JSON"):
+            read_json(path)
 
 
 def test_json_lines_skip_blank_lines_and_name_a_bad_one(tmp_path):

@@ -173,7 +173,8 @@ def plot_results(results: list[dict], path: Path) -> Path:
 
 
 def load_results(paths: list[str | Path]) -> list[dict]:
-    """Read result JSON files written by `clothflat eval`; one of another shape is named."""
+    """Read result JSON files written by `clothflat eval` (.json, or gzip-compressed .json.gz); one of another
+    shape is named."""
     results = []
     for path in paths:
         result = read_json(path)

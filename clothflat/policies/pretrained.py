@@ -8,12 +8,12 @@ from pathlib import Path
 PREFIX = "pretrained:"
 SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 # names that shipped earlier under another name: old name -> (its weights' name now, since which version)
-# (cpu-small-60min was renamed cpu-small in 0.6.0, and that cpu-small-v1 in 0.7.0, dropped in 1.0.0; cpu-small
-# of 0.7.0-0.9.0, trained at task v2, is cpu-small-close since 1.0.0, where cpu-small names a model of task v3)
+# (cpu-small-60min was renamed cpu-small in 0.6.0, and that cpu-small-v1 in 0.7.0; since 1.0.0 cpu-small names
+# a model of task v3, and 0.9.0's cpu-small, of task v2, is in git history as cpu-small-close, its last name)
 RENAMED = {"cpu-small-60min": ("cpu-small-v1", "0.7.0")}
 # names that shipped earlier and were dropped: name -> the version that dropped it (its folder, card included,
 # stays in git history)
-RETIRED = {"cpu-small-rgb": "0.7.0", "cpu-small-v1": "1.0.0", "cpu-small-screen": "1.0.0"}
+RETIRED = {"cpu-small-rgb": "0.7.0", "cpu-small-v1": "1.0.0", "cpu-small-screen": "1.0.0", "cpu-small-close": "1.0.0"}
 
 
 # what a model folder may hold: weights and processor states, configs, its card; never a pickle (.pt, .bin, .pkl,

@@ -85,10 +85,10 @@ def view_rollout(result_path: str | Path, index: int, save: str | Path | None = 
 
 
 def view_crumple(seed: int, physics: list[str], save: str | Path | None = None) -> dict[str, int]:
-    """Crumple the cloth from `seed` at each physics preset, with one crumple for all (the default one),
+    """Crumple the cloth from `seed` at each task preset, with one crumple for all (the default one),
     and log them side by side; returns the close pairs (layers through each other) of each."""
     rec = open_recording(f"crumple-{seed}", save, layout=crumple_blueprint(tuple(physics)))
-    pairs, lines = {}, [f"## crumple seed {seed}", "", "the same draws of the default crumple at each physics", ""]
+    pairs, lines = {}, [f"## crumple seed {seed}", "", "the same draws of the default crumple at each task", ""]
     for name in physics:
         env = ClothFlattenEnv(ClothConfig.for_physics(name), crumple_config=CrumpleConfig())
         try:

@@ -24,14 +24,15 @@ def test_registered_env_passes_gymnasium_checker():
     env.close()
 
 
-def test_flat_cloth_has_full_coverage_and_spans_the_border_band(env):
+def test_flat_cloth_has_full_coverage_and_stays_inside_the_border_band(env):
     obs, info = _flat(env)
     assert info["nc"] == pytest.approx(1.0, abs=0.01)
     assert info["corners_visible"].all() and info["success"]
-    # the flat cloth spans about +-0.55 of pixel space, so |a| >= 0.7 marks the border band
-    assert np.abs(info["corners_pixel"]).max() == pytest.approx(0.55, abs=0.02)
+    # at task v3 the flat cloth spans about +-0.31 of pixel space (the paper's framing), well inside the band
+    # |a| >= 0.7 that the paper's reward punishes (at the close framing of v2: +-0.55)
+    assert np.abs(info["corners_pixel"]).max() == pytest.approx(0.31, abs=0.02)
     rows, cols = np.nonzero(obs["mask"])
-    assert (cols.max() - cols.min() + 1) / obs["mask"].shape[1] == pytest.approx(0.55, abs=0.05)
+    assert (cols.max() - cols.min() + 1) / obs["mask"].shape[1] == pytest.approx(0.31, abs=0.05)
 
 
 def test_same_seed_gives_identical_observation_bytes():
@@ -93,13 +94,16 @@ def test_every_projected_vertex_falls_on_the_mask(env):
 
 @pytest.mark.parametrize("actions", [100, pytest.param(500, marks=pytest.mark.slow)])
 def test_random_actions_keep_the_simulation_finite(env, actions):
-    env.reset(seed=3)
+    from clothflat.experts.geometry import sample_in_mask
+
+    obs, _ = env.reset(seed=3)
     rng = np.random.default_rng(0)
     ncs = []
     for step in range(actions):
         if step % 20 == 0:
-            env.reset(seed=int(rng.integers(1 << 30)))
-        obs, reward, _, _, info = env.step(rng.uniform(-1, 1, 4))
+            obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
+        # picks on the cloth (at task v3 it covers a tenth of the view) and places anywhere in the view
+        obs, reward, _, _, info = env.step(np.r_[sample_in_mask(obs["mask"], rng), rng.uniform(-1, 1, 2)])
         assert np.isfinite(env.sim.vertices()).all() and np.isfinite(obs["depth"]).all() and np.isfinite(reward)
         ncs.append(info["nc"])
     assert 0.0 <= min(ncs) and max(ncs) <= 1.0
@@ -214,20 +218,20 @@ def test_a_mujoco_fatal_error_counts_as_diverging_and_the_action_is_rerun(monkey
     env.close()
 
 
-def test_the_default_physics_is_v2_and_the_presets_have_names():
-    default = ClothConfig()
-    assert default == ClothConfig.for_physics("v2") and default.physics == "v2" and default.self_collision
+def test_the_default_task_is_v3_at_v2s_physics_and_the_presets_have_names():
+    default = ClothConfig.for_physics("v2")  # v3's physics; the framing is tested in test_task.py
+    assert ClothConfig() == ClothConfig.for_physics("v3") and ClothConfig().physics == "v3" and default.self_collision
     v1, v1_fast, v2_fast = (ClothConfig.for_physics(name) for name in ("v1", "v1-fast", "v2-fast"))
     assert not v1.self_collision and (v1.timestep, v1.solver_iterations, v1.noslip_iterations) == (0.005, 30, 2)
     assert (v1_fast.timestep, v1_fast.solver_iterations, v1_fast.noslip_iterations) == (0.01, 10, 0)
     assert v1.safe() == v1 and v1_fast.safe() == v1  # the fast presets fall back to their own version's settings
     assert v2_fast.self_collision and v2_fast.timestep > default.timestep and v2_fast.safe() == default.safe()
-    assert [ClothConfig.for_physics(n).physics for n in ("v2", "v2-fast", "v1", "v1-fast")] == \
-        ["v2", "v2-fast", "v1", "v1-fast"]
+    names = ("v3", "v3-fast", "v2", "v2-fast", "v1", "v1-fast")
+    assert tuple(ClothConfig.for_physics(n).physics for n in names) == names
     # the names results recorded before the physics had versions
     assert ClothConfig.for_physics("safe") == v1 and ClothConfig.for_physics("fast") == v1_fast
     assert ClothConfig(timestep=0.02).physics == "custom"
-    with pytest.raises(ValueError, match="'quick': choose one of v2, v2-fast, v1, v1-fast"):
+    with pytest.raises(ValueError, match="'quick': choose one of v3, v3-fast, v2, v2-fast, v1, v1-fast"):
         ClothConfig.for_physics("quick")
     with pytest.raises(ValueError, match="cloth_condim"):
         ClothConfig(cloth_condim=2)
@@ -312,7 +316,7 @@ def test_a_stored_state_of_the_wrong_shape_or_not_finite_is_refused_by_what_is_w
 @pytest.mark.parametrize("field, value, message", [
     ("fps", 0, "env.fps=0: an integer >= 1"), ("episode_length", 0, "env.episode_length=0"),
     ("image_size", -1, "env.image_size=-1: an integer >= 8"), ("task", "Other-v0", "one task is 'ClothFlattenPixels-v0'"),
-    ("physics", "v3", "env.physics='v3': choose one of v2, v2-fast, v1, v1-fast"),
+    ("physics", "v9", "env.physics='v9': choose one of v3, v3-fast, v2, v2-fast, v1, v1-fast"),
 ])
 def test_the_lerobot_env_config_refuses_bad_fields_by_name(field, value, message):
     from clothflat.env.lerobot_env import ClothFlattenEnvConfig

@@ -15,7 +15,8 @@ def small_bank():
 
 def test_eval_bank_is_stratified_and_each_nc_is_inside_its_tier_bin(env):
     bank = load_states("eval")
-    assert bank.meta["physics"] == env.config.physics == "v2" and len(load_states("all")) == 1000
+    # task v3 plays v2's bank: the same states, seen at the paper's framing
+    assert bank.meta["physics"] == "v2" and env.config.physics == "v3" and len(load_states("all")) == 1000
     assert len(bank) == 100 and bank.tier_counts() == {t: 20 for t in range(5)}
     for i in range(0, len(bank), 9):
         _, info = env.reset(options={"state": bank[i]})

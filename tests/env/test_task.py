@@ -106,3 +106,21 @@ def test_a_model_of_the_other_framing_is_refused_and_one_without_a_task_is_warne
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_model_task(_model(tmp_path, "v3"), "v3")  # its own task: silent
+
+
+def test_training_records_the_task_of_its_data_and_refuses_siblings_of_the_other_framing(dataset, tmp_path):
+    import shutil
+
+    from clothflat.data.lerobot_io import CLOTHFLAT_META
+    from clothflat.training.train import dataset_task
+
+    assert dataset_task(dataset) == "v3"
+    close = tmp_path / "close"
+    shutil.copytree(dataset, close)
+    meta = json.loads((close / CLOTHFLAT_META).read_text())
+    meta["cloth_config"] = ClothConfig.for_physics("v2").to_dict()
+    (close / CLOTHFLAT_META).write_text(json.dumps(meta))
+    assert dataset_task(close) == "v2"
+    with pytest.raises(ValueError, match=r"--siblings_root=.*close was made at task v2 \(close framing\), "
+                                         r"--dataset.root=.* at task v3 \(paper framing\)"):
+        dataset_task(dataset, close)

@@ -190,8 +190,9 @@ def test_a_split_of_a_bank_file_by_suffix(tmp_path):
 
 def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it():
     default = evaluate("mask-random", episodes=2, steps=2)
-    fast = evaluate("mask-random", episodes=2, steps=2, physics="v2-fast")
-    assert default["config"]["physics"] == "v2" and fast["config"]["physics"] == "v2-fast"
+    fast = evaluate("mask-random", episodes=2, steps=2, physics="v3-fast")
+    assert default["config"]["physics"] == default["config"]["task"] == "v3" and fast["config"]["physics"] == "v3-fast"
+    assert default["config"]["framing"] == "paper"
     assert default["config"]["bank_hash"] == fast["config"]["bank_hash"]  # v2's bank serves both
     old = evaluate("mask-random", episodes=2, steps=2, physics="safe")  # the legacy name of v1
     assert old["config"]["physics"] == "v1" and old["config"]["bank_hash"] != default["config"]["bank_hash"]

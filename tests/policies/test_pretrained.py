@@ -16,15 +16,16 @@ from clothflat.policies.planet_clothpick.configuration_planet_clothpick import a
 from clothflat.policies.pretrained import RENAMED, RETIRED, SHIPPED_DIR, resolve_pretrained, shipped_models
 
 
-@pytest.mark.parametrize("name, outputs", [("cpu-small", "mask"), ("cpu-small-v1", "mask"),
-                                           ("cpu-small-screen", "mask")])
-def test_pretrained_names_resolve_to_loadable_folders(name, outputs):
+@pytest.mark.parametrize("name, head, task", [("cpu-small", "nc", "v3"), ("cpu-paper", "reward", "v3")])
+def test_pretrained_names_resolve_to_loadable_folders(name, head, task):
     assert name in shipped_models()
     folder = resolve_pretrained(f"pretrained:{name}")
     assert folder == SHIPPED_DIR / name and (folder / "model.safetensors").is_file()
     assert sum(p.stat().st_size for p in folder.iterdir()) < 25 * 2**20
     policy = PlaNetClothPickPolicy.from_pretrained(folder)
-    assert policy.config.head == "nc" and policy.config.stop_gain is not None and policy.config.outputs == outputs
+    config = policy.config
+    assert (config.head, config.outputs, config.trained_task) == (head, "mask", task)
+    assert (config.stop_gain is not None) == (head == "nc")  # the paper's configuration has no stop rule
     card = (folder / "README.md").read_text()
     assert card.startswith(f"# pretrained:{name}\n")
     for fact in ("dataset sha256", "training command", "seed", "commit", "## Results: eval bank", "## Results: held-out bank"):
@@ -39,9 +40,10 @@ def test_unknown_pretrained_name_is_refused_with_the_list(capsys):
 
 
 def test_a_renamed_pretrained_name_is_refused_with_its_new_name():
-    with pytest.raises(ValueError, match=r"'cpu-small-60min' \(now pretrained:cpu-small-v1, since clothflat 0.7.0\)"):
+    with pytest.raises(ValueError, match=r"'cpu-small-60min' \(now pretrained:cpu-small-v1, since clothflat 0.7.0; "
+                                         r"dropped in clothflat 1.0.0\)"):
         resolve_pretrained("pretrained:cpu-small-60min")
-    assert RENAMED["cpu-small-60min"][0] in shipped_models()
+    assert RENAMED["cpu-small-60min"][0] in RETIRED
 
 
 def test_a_dropped_pretrained_name_is_refused_saying_where_it_went():
@@ -50,7 +52,7 @@ def test_a_dropped_pretrained_name_is_refused_saying_where_it_went():
     assert not set(RETIRED) & set(shipped_models())
 
 
-@pytest.mark.parametrize("name, physics", [("cpu-small", "v2"), ("cpu-small-v1", "v1")])
+@pytest.mark.parametrize("name, physics", [("cpu-small", "v3"), ("cpu-paper", "v3")])
 def test_each_card_names_the_physics_of_its_data(name, physics):
     card = (SHIPPED_DIR / name / "README.md").read_text()
     assert f"| physics of the data | {physics} (" in card
@@ -66,14 +68,14 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
     return stops
 
 
-@pytest.mark.parametrize("name, physics", [("cpu-small", "v2"), ("cpu-small-v1", "v1")])
+@pytest.mark.parametrize("name, physics", [("cpu-small", "v3")])
 def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(name, physics):
-    """On the physics and bank each model was trained and measured on."""
+    """On the task and bank each model was trained and measured on."""
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained(f"pretrained:{name}")).eval()
     bank, env = load_states("eval", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
     nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
     crumpled = np.flatnonzero(bank.tier == 4)[:4]
-    assert len(nearly_flat) == 9  # in both physics' eval banks
+    assert len(nearly_flat) == 9  # in v2's eval bank, which v3 plays
     # the hard flat cases (NC in [0.92, 0.99)): with the head's prediction alone (clothflat 0.3.1) it acted
     # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
     assert all(_first_step_stops(policy, env, bank, nearly_flat))
@@ -105,14 +107,15 @@ def test_each_card_states_the_acting_settings_its_config_acts_with(name):
 def test_the_shipped_model_plans_with_the_view_screen_and_its_card_says_how_to_undo_it():
     acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained("pretrained:cpu-small")))
     assert (acting["views"], acting["view_screen"], acting["population"]) == (8, 50, 250)
-    assert "`--planner view_screen=0 population=500` acts as 0.8.0 did" in (SHIPPED_DIR / "cpu-small" / "README.md").read_text()
+    assert "`--planner view_screen=0 population=500` acts as the presets do" in (SHIPPED_DIR / "cpu-small" / "README.md").read_text()
 
 
-@pytest.mark.parametrize("physics", ["v1", "v2"])
-def test_shipped_mask_scale_is_what_the_env_shows_near_flat(physics):
-    # the stop rule's mask NC (pixels / stop_mask_scale) must match this env's camera: re-measure the scale
-    # on 40 near-flat dev states (experiments/mask_nc_scale.py measures all 900), at either physics
-    config = json.loads((SHIPPED_DIR / "cpu-small" / "config.json").read_text())
+@pytest.mark.parametrize("name, physics", [("cpu-small", "v3")])
+def test_shipped_mask_scale_is_what_the_env_shows_near_flat(name, physics):
+    # the stop rule's mask NC (pixels / stop_mask_scale) must match the camera of the model's task: re-measure
+    # the scale on 40 near-flat dev states (experiments/mask_nc_scale.py measures all 900); the framing sets it
+    # (1,340 mask pixels at the close framing of tasks v1 and v2, 433 at v3's)
+    config = json.loads((SHIPPED_DIR / name / "config.json").read_text())
     bank, env = load_states("dev", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
     try:
         pixels, nc = mask_readings(env, bank, np.flatnonzero(bank.initial_nc >= 0.9)[:40])

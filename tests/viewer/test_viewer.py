@@ -191,7 +191,7 @@ def test_view_without_save_on_a_machine_without_a_display_says_so(dataset, monke
 
 def test_crumple_view_shows_each_physics_side_by_side_with_its_close_pairs(tmp_path, capsys):
     out = tmp_path / "crumple.rrd"
-    assert main(["view", "crumple", "6", "--save", str(out)]) == 0
+    assert main(["view", "crumple", "6", "--task", "v1", "v2", "--save", str(out)]) == 0
     printed = capsys.readouterr().out
     v1, v2 = (int(printed.split(f"{name} ")[1].split(",")[0].split()[0]) for name in ("v1", "v2"))
     assert v1 > 10 and v2 == 0  # the same draws: v1's layers pass through each other, v2's stack
@@ -202,3 +202,12 @@ def test_crumple_view_shows_each_physics_side_by_side_with_its_close_pairs(tmp_p
     verify(out)
     assert main(["view", "crumple", "three", "--save", str(tmp_path / "x.rrd")]) == 2
     assert "the source is the crumple's seed" in capsys.readouterr().err
+
+
+def test_the_default_crumple_view_is_the_close_framing_beside_the_papers(tmp_path, capsys):
+    out = tmp_path / "crumple.rrd"
+    assert main(["view", "crumple", "6", "--save", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "v2 " in printed and "v3 " in printed  # one crumple, one physics, two cameras
+    rows = entity_rows(out)
+    assert all(rows[f"/crumple/{name}/rgb"] == 1 for name in ("v2", "v3"))
