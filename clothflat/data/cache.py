@@ -20,9 +20,9 @@ from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, open_local_dataset
 from clothflat.jsonfiles import read_json
 
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2  # 2: the stop flag (clothflat 1.0)
 SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observation.nc", 1),
-           "mispick": ("next.mispick", 1), "is_terminal": ("observation.is_terminal", 1),
+           "mispick": ("next.mispick", 1), "stop": ("next.stop", 1), "is_terminal": ("observation.is_terminal", 1),
            "policy_index": ("policy_index", 1), "episode_index": ("episode_index", 1),
            "frame_index": ("frame_index", 1)}
 
@@ -83,7 +83,7 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
     digest = dataset_digest(root)[:16]
     folder = Path(folder) if folder else root / ".cache" / f"sequence-{digest}"
     stamp = folder / "cache.json"
-    if stamp.exists() and read_json(stamp).get("digest") == digest:
+    if stamp.exists() and read_json(stamp).get("digest") == digest and read_json(stamp).get("format") == CACHE_FORMAT:
         return SequenceCache.load(folder)
     folder.mkdir(parents=True, exist_ok=True)
     ds = open_local_dataset(root, meta["name"])
@@ -94,7 +94,7 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
               "mask": ((n, size, size), np.uint8)}
     arrays = {k: np.lib.format.open_memmap(folder / f"{k}.npy", "w+", shapes[k][1], shapes[k][0]) for k in keys}
     for name, (_, width) in SCALARS.items():
-        dtype = np.int64 if name.endswith("index") else (np.bool_ if name in ("mispick", "is_terminal") else np.float32)
+        dtype = np.int64 if name.endswith("index") else (np.bool_ if name in ("mispick", "stop", "is_terminal") else np.float32)
         arrays[name] = np.lib.format.open_memmap(folder / f"{name}.npy", "w+", dtype, (n, width) if width > 1 else (n,))
     for i in tqdm(range(n), desc="decoding dataset", unit="frame", disable=not progress):
         try:
@@ -120,8 +120,8 @@ def _store_frame(arrays: dict[str, np.ndarray], i: int, item: dict) -> None:
         arrays["depth"][i] = item[IMAGE_FEATURE["depth"]].permute(1, 2, 0).numpy() / 1000.0  # mm -> m
     if "mask" in arrays:
         arrays["mask"][i] = item[IMAGE_FEATURE["mask"]][0].numpy() > 0.5
-    for name, (feature, _) in SCALARS.items():
-        arrays[name][i] = item[feature].numpy()
+    for name, (feature, _) in SCALARS.items():  # datasets before 1.0 have no stop column: none is a stop
+        arrays[name][i] = item[feature].numpy() if feature in item else 0
 
 
 def cache_batch(cache: SequenceCache, batch: int, length: int, rng: np.random.Generator, keys: tuple[str, ...],

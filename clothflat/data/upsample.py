@@ -83,6 +83,7 @@ def _transformed_episode(cache, e: int, k: int, flip: bool) -> dict:
     episode["action"] = transform_action(action, k, flip).numpy()
     episode["reward"] = np.asarray(cache.arrays["reward"][rows][:-1])
     episode["mispick"] = np.asarray(cache.arrays["mispick"][rows][:-1])
+    episode["stop"] = np.asarray(cache.arrays["stop"][rows][:-1])
     episode["nc"] = np.asarray(cache.arrays["nc"][rows])
     episode["policy_index"] = np.asarray(cache.arrays["policy_index"][rows][:-1])
     return episode

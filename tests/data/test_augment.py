@@ -80,7 +80,14 @@ def test_materialised_augmentation_keeps_actions_on_the_cloth(dataset, tmp_path)
         original_on += list(on)
         for copy in frames[1:]:  # each copy keeps the original's on-cloth picks on the cloth, up to rounding
             assert (near[copy, picks[copy, 0], picks[copy, 1]] >= on).all()
-    assert np.mean(original_on) > 0.8  # a grasp reaches up to 2 cm: a few real picks lie just off the mask
+    # a grasp reaches up to 2 cm, 1.3 pixels at task v3 where the cloth is 20 pixels across: some real picks
+    # lie just off the mask (a quarter of this dataset's few on-cloth picks)
+    assert np.mean(original_on) > 0.7
+    stops = np.asarray(augmented.arrays["stop"])  # every copy keeps its episode's stop flags (next.stop)
+    for e in range(source.num_episodes):
+        first = stops[starts[3 * e]:starts[3 * e + 1]]
+        assert all(np.array_equal(stops[starts[3 * e + k]:starts[3 * e + k + 1]], first) for k in (1, 2))
+    assert np.array_equal(stops[:source.episode_length[0]], np.asarray(source.arrays["stop"])[:source.episode_length[0]])
     with pytest.raises(ValueError, match="copies"):
         augment_dataset(dataset, tmp_path / "x", copies=9, version="v0.3.0")
     for same_or_older in ("v0.1.0", "v0.0.9"):  # the source's version is 0.1.0
