@@ -44,16 +44,19 @@ ship cpu-small rgb2mask-s0 "$data $siblings" "clothflat train --config_path=poli
 --time_budget_s=0" "$screen"
 ship cpu-paper paper-s0 "$data" "clothflat train --config_path=policies/paper-cpu.json --dataset.root=$data \
 --output_dir=$out/runs/paper-s0 --seed=0 --steps=$steps --time_budget_s=0"
-rows=("cpu-small|pretrained:cpu-small" "cpu-paper|pretrained:cpu-paper" "oracle|oracle")
+# label|policy|eval-bank states|held-out states (the first N of a bank, N/5 per tier: cpu-paper's full
+# search and the held-out bank at 50, as measured on 2026-12-24/25)
+rows=("cpu-small|pretrained:cpu-small|100|50" "cpu-paper|pretrained:cpu-paper|50|50" "oracle|oracle|100|50")
 for bank in eval heldout; do
   states=eval; [ "$bank" = heldout ] && states="$heldout:eval"
   for spec in "${rows[@]}"; do
-    IFS='|' read -r label policy <<< "$spec"
+    IFS='|' read -r label policy on_eval on_heldout <<< "$spec"
+    episodes=$on_eval; [ "$bank" = heldout ] && episodes=$on_heldout
     [ -f "$results/$bank/$label.json.gz" ] && continue
     while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
     (
       dir="$out/$bank/$label"; mkdir -p "$dir" "$results/$bank"
-      clothflat eval --policy "$policy" --states "$states" --steps 20 --label "$label" --out "$dir" > "$dir.log" 2>&1
+      clothflat eval --policy "$policy" --states "$states" --episodes "$episodes" --steps 20 --label "$label" --out "$dir" > "$dir.log" 2>&1
       python scripts/pack_result.py "$dir/result.json" "$results/$bank/$label.json.gz"
     ) &
   done
@@ -62,4 +65,17 @@ wait
 for bank in eval heldout; do
   clothflat report --paired "$results/$bank"/{cpu-small,cpu-paper,oracle}.json.gz --out "$out/report-$bank" > /dev/null
   clothflat report --by-tier "$results/$bank"/{cpu-small,cpu-paper,oracle}.json.gz --out "$out/tiers-$bank" > /dev/null
+done
+# the cards' notes (experiments/task_v3-notes/NAME.md, written after reading the tables) and result tables,
+# each card's own model first
+for name in cpu-small cpu-paper; do
+  other=cpu-paper; [ "$name" = cpu-paper ] && other=cpu-small
+  banks=()
+  for bank in eval heldout; do
+    files="$results/$bank/$name.json.gz,$results/$bank/$other.json.gz,$results/$bank/oracle.json.gz"
+    banks+=("$([ "$bank" = eval ] && echo "eval bank" || echo "held-out bank")=$files")
+  done
+  notes="experiments/task_v3-notes/$name.md"
+  python scripts/ship_model.py "clothflat/pretrained/$name" "$name" --card-only --results "${banks[@]}" \
+    --notes "$([ -f "$notes" ] && cat "$notes")"
 done

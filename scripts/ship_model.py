@@ -9,6 +9,12 @@ replaces, the reference rows) from another card's tables into this card's, marke
 
     python scripts/ship_model.py outputs/run/checkpoints/last cpu-small --dataset datasets/generated/small \
         --command "clothflat train ..." --planner stop_gain=0.005 --results "eval bank=a.json,b.json" ...
+
+`--card-only` re-cards a model already shipped, in place: CHECKPOINT is its folder (clothflat/pretrained/NAME);
+its card keeps the rows above its notes (data, command, seed, acting settings) and gets the given notes and
+result tables (results measured after shipping, on the shipped weights).
+
+    python scripts/ship_model.py clothflat/pretrained/cpu-small cpu-small --card-only --results "eval bank=a.json"
 """
 
 from __future__ import annotations
@@ -96,12 +102,47 @@ def refuse_unplaced(earlier: dict[tuple[str, str], list[str]], banks: dict[str, 
                          f"(banks: {sorted(banks)})")
 
 
+def card_tail(name: str, notes: str, banks: dict[str, list[dict]],
+              earlier: dict[tuple[str, str], list[str]]) -> list[str]:
+    """The card's lines below its table: the notes, how to load it, one result section per bank."""
+    folder = (SHIPPED_DIR / name).relative_to(SHIPPED_DIR.parent.parent)
+    lines = ["", notes, "",
+             f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{folder}\")`, `clothflat eval --policy "
+             f"pretrained:{name}`, `lerobot-eval --policy.path=<this folder>`.", ""]
+    for bank, results in banks.items():
+        lines += [f"## Results: {bank}", ""]
+        for group in results[0]["summary"]:
+            lines += [f"### {group}", "", *with_kept_rows(markdown_table(results, group), earlier.get((bank, group), [])), ""]
+    return lines
+
+
+def recard(folder: Path, name: str, notes: str, banks: dict[str, list[dict]],
+           earlier: dict[tuple[str, str], list[str]]) -> None:
+    """Rewrite the notes and result tables of the card of the model shipped as NAME in `folder`, keeping the
+    rows above them (its data, command, seed and acting settings) as shipped."""
+    if folder.resolve() != (SHIPPED_DIR / name).resolve():
+        raise SystemExit(f"--card-only: CHECKPOINT {str(folder)!r} is not the shipped folder of {name!r} "
+                         f"({SHIPPED_DIR / name})")
+    card = folder / "README.md"
+    lines = card.read_text().splitlines()
+    end = next((i for i, line in enumerate(lines) if line.startswith("| weights |")), None)
+    if end is None:
+        raise SystemExit(f"--card-only: {card} has no '| weights |' row; it is not a card this script wrote")
+    staged = card.with_suffix(".md.staged")
+    staged.write_text("\n".join([*lines[:end + 1], *card_tail(name, notes, banks, earlier)]))
+    staged.replace(card)
+    print(f"re-carded pretrained:{name} in {card}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("checkpoint")
     parser.add_argument("name")
-    parser.add_argument("--dataset", required=True, nargs="+", help="the dataset folders it was trained on")
-    parser.add_argument("--command", required=True, help="the exact training command")
+    parser.add_argument("--dataset", nargs="+", help="the dataset folders it was trained on (required but with "
+                        "--card-only)")
+    parser.add_argument("--command", help="the exact training command (required but with --card-only)")
+    parser.add_argument("--card-only", action="store_true",
+                        help="rewrite the notes and result tables of the card of NAME, shipped in CHECKPOINT")
     parser.add_argument("--planner", nargs="*", default=[], metavar="KEY=VALUE", help="acting settings to ship")
     parser.add_argument("--results", nargs="*", default=[], metavar="BANK=A.json,B.json",
                         help="evaluation results per bank, for the card's tables")
@@ -123,6 +164,10 @@ def main() -> None:
             raise SystemExit(f"--results {item!r}: expected BANK=A.json,B.json")
         banks[bank] = load_results(files.split(","))
     refuse_unplaced(earlier, banks)
+    if args.card_only:
+        return recard(Path(args.checkpoint), args.name, args.notes, banks, earlier)
+    if not args.dataset or not args.command:
+        raise SystemExit("--dataset and --command are required (but with --card-only)")
     source = Path(args.checkpoint)
     source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
     planner = key_values(args.planner)
@@ -152,15 +197,9 @@ def main() -> None:
         f"| commit (shipped from) | `{commit}` |",
         f"| acting settings | {acting_words(staged, ', ')} |",
         f"| weights | {HALF_NOTE if args.half else 'float32, as trained'} |",
-        "", args.notes, "",
-        f"Load: `PlaNetClothPickPolicy.from_pretrained(\"{out.relative_to(SHIPPED_DIR.parent.parent)}\")`, "
-        f"`clothflat eval --policy pretrained:{args.name}`, `lerobot-eval --policy.path=<this folder>`.", "",
+
     ]
-    for bank, results in banks.items():
-        lines += [f"## Results: {bank}", ""]
-        for group in results[0]["summary"]:
-            lines += [f"### {group}", "", *with_kept_rows(markdown_table(results, group), earlier.get((bank, group), [])), ""]
-    (staged / "README.md").write_text("\n".join(lines))
+    (staged / "README.md").write_text("\n".join([*lines, *card_tail(args.name, args.notes, banks, earlier)]))
     size = sum(p.stat().st_size for p in staged.iterdir())
     if size > MAX_BYTES:
         shutil.rmtree(staged)

@@ -133,3 +133,41 @@ def test_shipping_checks_everything_before_it_replaces_a_model(dataset, tmp_path
     card = (shipped / "old" / "README.md").read_text()
     assert "| seed | 3 |" in card and 'mask_source="none", ' in card and "views=2, " in card  # every acting setting
     assert sorted(p.name for p in shipped.iterdir()) == ["old"]  # nothing staged is left beside it
+
+
+def test_card_only_rewrites_notes_and_tables_and_keeps_the_shipped_rows(tmp_path, monkeypatch):
+    import gzip
+    import json
+    import shutil
+    import sys
+
+    from clothflat.policies.pretrained import resolve_pretrained
+
+    module = _ship_model()
+    shipped = tmp_path / "pretrained"
+    shutil.copytree(resolve_pretrained("pretrained:cpu-small"), shipped / "cpu-small")
+    monkeypatch.setattr(module, "SHIPPED_DIR", shipped)
+    head = (shipped / "cpu-small" / "README.md").read_text().split("| weights |")[0]
+    from clothflat.eval.report import summarise
+
+    episode = {"tier": 2, "nc": [0.4, 0.5, 0.9], "ni": [0.0, 0.17, 0.83], "success": [False, False, True],
+               "mispick": [False, False], "seconds": [0.2, 0.3]}
+    result = {"label": "model A", "config": {"steps": 2}, "summary": summarise([episode]), "episodes": [episode]}
+    path = tmp_path / "a.json.gz"
+    path.write_bytes(gzip.compress(json.dumps(result).encode()))
+
+    def recard(folder, *args):
+        monkeypatch.setattr(sys, "argv", ["ship_model.py", str(folder), "cpu-small", "--card-only", *args])
+        module.main()
+
+    with pytest.raises(SystemExit, match="not the shipped folder of 'cpu-small'"):
+        recard(tmp_path, "--results", f"eval bank={path}")
+    recard(shipped / "cpu-small", "--results", f"eval bank={path}", "--notes", "measured after shipping")
+    card = (shipped / "cpu-small" / "README.md").read_text()
+    assert card.startswith(head)  # data, command, seed and acting settings as shipped
+    assert card.count("## Results: eval bank") == 1 and "| model A |" in card
+    assert "measured after shipping" in card and "Load: `PlaNetClothPickPolicy" in card
+    recard(shipped / "cpu-small", "--results", f"held-out bank={path}")  # a second call replaces, never appends
+    card = (shipped / "cpu-small" / "README.md").read_text()
+    assert "## Results: eval bank" not in card and card.count("## Results: held-out bank") == 1
+    assert "measured after shipping" not in card
