@@ -73,6 +73,9 @@ for name in cpu-small cpu-paper; do
   banks=()
   for bank in eval heldout; do
     files="$results/$bank/$name.json.gz,$results/$bank/$other.json.gz,$results/$bank/oracle.json.gz"
+    # cpu-small's card carries the RGB2RGB rows too where they were measured (docs/results.md)
+    rgb="$results/$bank/rgb2rgb.json.gz"
+    [ "$name" = cpu-small ] && [ -f "$rgb" ] && files="$results/$bank/$name.json.gz,$rgb,${files#*,}"
     banks+=("$([ "$bank" = eval ] && echo "eval bank" || echo "held-out bank")=$files")
   done
   notes="experiments/task_v3-notes/$name.md"
