@@ -14,6 +14,7 @@ from pathlib import Path
 
 import clothflat
 from clothflat.env.config import DEFAULT_PHYSICS, PHYSICS
+from clothflat.jsonfiles import write_text
 from clothflat.paths import out_file, out_folder
 
 
@@ -211,7 +212,7 @@ def _report(args: argparse.Namespace) -> None:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "report.md").write_text(text + "\n")
+        write_text(out / "report.md", text + "\n")
         plot_results(results, out / "report.png")
         print(f"wrote {out / 'report.md'} and {out / 'report.png'}")
 
@@ -270,7 +271,7 @@ def _diagnose(args: argparse.Namespace) -> None:
     result = diagnose(actor.policy, args.dataset, args.split, args.episodes)
     print(format_diagnosis(result))
     if args.out:
-        Path(args.out).write_text(json.dumps(result, indent=1))
+        write_text(args.out, json.dumps(result, indent=1))
 
 
 class _HelpFormatter(argparse.HelpFormatter):

@@ -2,17 +2,38 @@
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import json
+import os
 import zlib
 from pathlib import Path
 
 
+@contextlib.contextmanager
+def replacing(path: str | Path):
+    """A temporary path beside `path` (hidden, same suffix) to write the new file into; it replaces `path`
+    when the block ends without an error and is removed otherwise, so that a reader (or a process killed at
+    any moment) finds the old file or the new one, never a half-written one. Its name is fixed, so that the
+    next write replaces what a killed one left."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write a text file atomically (`replacing`)."""
+    with replacing(path) as tmp:
+        tmp.write_text(text)
+
+
 def write_json(path: Path, data) -> None:
-    """Write JSON atomically (temp file, then rename)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    """Write JSON atomically (`replacing`)."""
+    write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def _not_a_file(path: Path) -> OSError:

@@ -8,7 +8,6 @@ arithmetic.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ from tqdm import tqdm
 from clothflat.data.check import damaged_frame
 from clothflat.data.hub import dataset_digest
 from clothflat.data.lerobot_io import CLOTHFLAT_META, IMAGE_FEATURE, open_local_dataset
-from clothflat.jsonfiles import read_json
+from clothflat.jsonfiles import read_json, write_json
 
 CACHE_FORMAT = 2  # 2: the stop flag (clothflat 1.0)
 SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observation.nc", 1),
@@ -107,8 +106,8 @@ def build_cache(root: str | Path, folder: str | Path | None = None, progress: bo
             raise damaged_frame(root, int(bad[0]))
     for array in arrays.values():
         array.flush()
-    stamp.write_text(json.dumps({"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,
-                                 "arrays": sorted(arrays)}))
+    write_json(stamp, {"format": CACHE_FORMAT, "digest": digest, "image_keys": keys,  # atomic, and last
+                       "arrays": sorted(arrays)})
     return SequenceCache.load(folder)
 
 
@@ -151,10 +150,15 @@ def sibling_batch(cache: SequenceCache, groups: int, rng: np.random.Generator, k
     return {prefix + name: value for name, value in out.items()}
 
 
+FLAGS = ("mispick", "stop", "is_terminal")  # the boolean columns a batch carries (B, T) where the cache has them
+
+
 def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
-    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm)."""
+    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm), and the
+    `next.mispick`, `next.stop` and `observation.is_terminal` flags (B, T) that the windows have."""
     out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
            "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
+    out.update({SCALARS[name][0]: torch.from_numpy(np.ascontiguousarray(b[name])) for name in FLAGS if name in b})
     out.update(lerobot_images(b, keys))
     return out
 

@@ -187,6 +187,7 @@ def generate(recipe: Recipe, out: str | Path, workers: int = 1, backend: str = "
         raise ValueError(f"workers={workers}: at least 1")
     shards_dir = _prepare(recipe, out, resume)
     if (out / CLOTHFLAT_META).exists():
+        shutil.rmtree(shards_dir, ignore_errors=True)  # a run killed while it removed its merged shards
         return out
     todo = [k for k in range(recipe.num_shards) if not (shards_dir / f"shard-{k:05d}").exists()]
     done_episodes = recipe.episodes - sum(len(shard_specs(recipe, k)) for k in todo)

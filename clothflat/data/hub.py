@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import json
 import os
 import re
@@ -97,6 +98,16 @@ def verify_manifest(root: Path, manifest: dict[str, dict]) -> None:
         raise PublishError(f"{extra[0]} is not in the manifest")
 
 
+def holds(root: Path, manifest: dict[str, dict]) -> bool:
+    """Whether `root` holds exactly the manifest's files, byte for byte (names and sizes are compared first,
+    so that a large unrelated folder is not read)."""
+    found = list(itertools.islice((p for p in root.rglob("*") if p.is_file()), len(manifest) + 1))
+    sizes = {p.relative_to(root).as_posix(): p.stat().st_size for p in found}
+    if sizes != {rel: entry["size"] for rel, entry in manifest.items()}:
+        return False
+    return build_manifest(root) == manifest
+
+
 def _dataset_version(root: Path) -> str:
     meta_path = root / CLOTHFLAT_META
     if not meta_path.exists():
@@ -146,20 +157,25 @@ def push(root: str | Path, repo_id: str, version: str, remote: str | None = None
 
 def pull(repo_id: str, version: str, out: str | Path, remote: str | None = None) -> Path:
     """Fetch `repo_id` at `version` into `out`: its manifest is checked before anything is written, and every
-    file against it before the staged folder becomes `out`; a failed pull leaves nothing behind."""
+    file against it before the staged folder becomes `out`; a failed pull leaves nothing behind, and a pull
+    into a folder that holds the version already (a rerun) is a no-op."""
     out = Path(out)
     check_repo_id(repo_id)
     version = normalise_version(version)
     out_folder(out, "output folder")
-    if out.exists() and any(out.iterdir()):
-        raise ValueError(f"output folder {out} is not empty")
     prefix = f"{repo_id}/{version}"
     mirror = None if remote is None else open_mirror(remote)
     manifest = _hub_manifest(repo_id, version) if mirror is None else mirror.read_manifest(prefix)
     if manifest is None:
         raise FileNotFoundError(f"{repo_id} {version} is not published at {remote}")
+    if out.exists() and any(out.iterdir()):
+        if not holds(out, manifest):
+            raise ValueError(f"output folder {out} is not empty (and holds no copy of {repo_id} {version})")
+        return out  # pulled already: a rerun of a pull killed after its folder was moved into place
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".pull-", dir=out.parent))  # same filesystem: the final move is a rename
+    staging = out.parent / f".{out.name}.pulling"  # same filesystem: the final move is a rename
+    shutil.rmtree(staging, ignore_errors=True)  # what a pull killed while downloading left
+    staging.mkdir()
     try:
         if mirror is None:
             _hub_download(repo_id, version, staging)

@@ -13,6 +13,7 @@ from clothflat.env import load_states
 from clothflat.env.config import DEFAULT_PHYSICS, physics_name, task_framing
 from clothflat.eval.report import markdown_table, plot_results, summarise
 from clothflat.eval.runner import check_model_task, checkpoint_dir, make_actor, run_episodes, select_states
+from clothflat.jsonfiles import replacing, write_text
 from clothflat.threads import worker_pool
 
 
@@ -89,13 +90,21 @@ def evaluate(policy: str, states: str = "eval", episodes: int | None = None, ste
     }
 
 
+def result_table(result: dict) -> str:
+    """The text of table.md: one table per tier and one for all."""
+    return "\n\n".join(f"### {g}\n\n{markdown_table([result], g)}" for g in result["summary"]) + "\n"
+
+
 def write_result(result: dict, out: str | Path) -> dict[str, Path]:
-    """result.json, table.md (per tier and all) and nc_ni.png under `out`."""
+    """result.json, table.md (per tier and all) and nc_ni.png under `out`, each written atomically;
+    result.json, which marks a finished evaluation, is removed first and written last, so that a run killed
+    at any moment leaves no result.json or one that table.md and nc_ni.png belong to."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "result.json", "markdown": out / "table.md", "plot": out / "nc_ni.png"}
-    paths["json"].write_text(json.dumps(result, indent=1))
-    groups = list(result["summary"])
-    paths["markdown"].write_text("\n\n".join(f"### {g}\n\n{markdown_table([result], g)}" for g in groups) + "\n")
-    plot_results([result], paths["plot"])
+    paths["json"].unlink(missing_ok=True)
+    write_text(paths["markdown"], result_table(result))
+    with replacing(paths["plot"]) as tmp:
+        plot_results([result], tmp)
+    write_text(paths["json"], json.dumps(result, indent=1))
     return paths

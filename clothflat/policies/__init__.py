@@ -4,6 +4,7 @@ from clothflat.policies.dreamer import DreamerConfig, DreamerPolicy
 from clothflat.policies.pixel_sac import PixelSACConfig, PixelSACPolicy
 from clothflat.policies.planet_clothpick import PlaNetClothPickConfig, PlaNetClothPickPolicy
 from clothflat.policies.slac import SLACConfig, SLACPolicy
+from clothflat.policies.transporter import TransporterConfig, TransporterPolicy
 
 __all__ = ["DreamerConfig", "DreamerPolicy", "PixelSACConfig", "PixelSACPolicy", "PlaNetClothPickConfig",
-           "PlaNetClothPickPolicy", "SLACConfig", "SLACPolicy"]
+           "PlaNetClothPickPolicy", "SLACConfig", "SLACPolicy", "TransporterConfig", "TransporterPolicy"]

@@ -36,6 +36,7 @@ def episode_arrays(record: dict, episode_index: int, image_keys: tuple[str, ...]
                reward=np.r_[np.asarray(record["reward"], np.float32), 0.0].astype(np.float32),
                nc=np.asarray(record["nc"], np.float32),
                mispick=np.r_[np.asarray(record["mispick"], bool), False],
+               stop=np.r_[np.asarray(record["stop"], bool), False],
                is_terminal=np.r_[np.zeros(steps, bool), True],
                policy_index=np.full(steps + 1, PLANNER_POLICY_INDEX, np.int64),
                episode_index=np.full(steps + 1, episode_index, np.int64),
@@ -68,6 +69,7 @@ class PlannerEpisodes:
     def load(self, path: Path) -> None:
         with np.load(path) as saved:
             arrays = {k: saved[k] for k in saved.files}
+        arrays.setdefault("stop", np.zeros(len(arrays["action"]), bool))  # saved before the stop flag was kept
         bounds = np.flatnonzero(np.diff(arrays["episode_index"])) + 1
         self.episodes = [dict(zip(arrays, parts)) for parts in zip(*(np.split(v, bounds) for v in arrays.values()))]
         self._rebuild()

@@ -38,6 +38,9 @@ class TrainConfig:
     resume: bool = False
     time_budget_s: float = 0.0  # > 0: stop (and save) once training has run this long
     max_episodes: int = 0  # > 0: train on the first this many episodes of the train split (a data-size curve)
+    # only the train episodes acted by these scripted policies (names as in meta/clothflat_episodes.jsonl, e.g.
+    # ["oracle"] for imitation); empty: every train episode
+    episode_policies: list[str] = field(default_factory=list)
     siblings_root: str = ""  # a sibling-layout dataset (clothflat.data.siblings): its groups join every batch
     sibling_groups: int = 16  # sibling groups per batch when siblings_root is set
     # the planner in the loop (clothflat.training.collect): every `collect_every` updates (0: never) from
@@ -59,6 +62,10 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ValueError(f"train {name}={value!r} must be an integer >= {low}")
+        if not (isinstance(self.episode_policies, (list, tuple)) and all(isinstance(p, str) and p
+                                                                          for p in self.episode_policies)):
+            raise ValueError(f"train episode_policies={self.episode_policies!r} must be a list of scripted policy "
+                             f"names (e.g. [oracle])")
         if not (isinstance(self.time_budget_s, (int, float)) and self.time_budget_s >= 0):
             raise ValueError(f"train time_budget_s={self.time_budget_s!r} must be >= 0 (0: no budget)")
         if not (isinstance(self.collect_share, (int, float)) and 0 < self.collect_share < 1):

@@ -52,13 +52,14 @@ def ensure_view(root: Path, camera: str) -> Path:
     return view
 
 
-def selected_episodes(root: Path, policies: list[str] | None) -> list[int]:
-    """Train-split episode indices, only those acted by `policies` when given (unknown names refused)."""
+def selected_episodes(root: Path, policies: list[str] | None, option: str = "clothflat.policies") -> list[int]:
+    """Train-split episode indices, only those acted by `policies` when given (unknown names refused, naming
+    the `option` that gave them)."""
     records = read_episode_table(root)
     if policies is not None:
         unknown = sorted(set(policies) - {r["policy"] for r in records})
         if unknown:
-            raise ValueError(f"clothflat.policies {unknown}: no episodes of them in {root}")
+            raise ValueError(f"{option} {unknown}: no episodes of them in {root}")
     chosen = [r["episode_index"] for r in records if r.get("split", "train") == "train"
               and (policies is None or r["policy"] in policies)]
     if not chosen:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import time
 import warnings
@@ -24,6 +25,7 @@ from clothflat.jsonfiles import read_json
 from clothflat.training import distributed
 from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
+from clothflat.training.stock import selected_episodes
 
 CHECKPOINTS = "checkpoints"
 # what a resumed run may set otherwise than the run it resumes (also every collect_* field: the planner in
@@ -99,6 +101,7 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
     (optimizer, step, the planner's collected episodes); `checkpoints/last` points at the newest."""
     ckpt = out / CHECKPOINTS / f"{step:06d}"
     tmp = ckpt.with_name(ckpt.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)  # what a run killed while saving left
     policy.save_pretrained(tmp / "pretrained_model")
     for processor in make_pre_post_processors(policy.config):  # the type's make_<type>_pre_post_processors
         processor.save_pretrained(tmp / "pretrained_model")
@@ -112,15 +115,17 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
         shutil.rmtree(ckpt)
     tmp.rename(ckpt)
     last = out / CHECKPOINTS / "last"
-    if last.is_symlink() or last.exists():
-        last.unlink()
-    last.symlink_to(ckpt.name)
+    link = last.with_name(".last.tmp")  # a new link renamed over the old one: `last` never goes missing
+    link.unlink(missing_ok=True)
+    link.symlink_to(ckpt.name)
+    os.replace(link, last)
     return ckpt
 
 
 def resume_changes(saved: dict, now: dict) -> list[str]:
     """The training settings (`name=saved -> now`) in which a resumed run differs from the one it resumes,
-    except those a resumed run may change (RESUMABLE, and the policy's device)."""
+    except those a resumed run may change (RESUMABLE, and the policy's device) and the task its data were
+    made at (`policy.trained_task`, which train() reads off the dataset: other data show as dataset_root)."""
     def same(key: str, a, b) -> bool:  # dataset folders compare as resolved paths
         if key in ("dataset_root", "siblings_root") and a and b:
             return Path(a).resolve() == Path(b).resolve()
@@ -128,10 +133,21 @@ def resume_changes(saved: dict, now: dict) -> list[str]:
 
     saved, now = (json.loads(json.dumps(d, default=str)) for d in (saved, now))  # tuples as lists, as saved
     flat = [(k, v) for k, v in saved.items() if k != "policy"] + \
-        [(f"policy.{k}", v) for k, v in (saved.get("policy") or {}).items() if k != "device"]
+        [(f"policy.{k}", v) for k, v in (saved.get("policy") or {}).items() if k not in ("device", "trained_task")]
     current = {**now, **{f"policy.{k}": v for k, v in (now.get("policy") or {}).items()}}
     return [f"{k}={v!r} -> {current.get(k)!r}" for k, v in flat
             if k not in RESUMABLE and not k.startswith("collect_") and not same(k, v, current.get(k))]
+
+
+def refuse_changed_resume(cfg: TrainConfig, last: Path) -> None:
+    """Refuse `--resume` without a checkpoint at `last`, or with settings other than the run's it resumes."""
+    if not last.exists():
+        raise FileNotFoundError(f"--resume: no checkpoint at {last}")
+    changed = resume_changes(read_json(last / "pretrained_model" / "train_config.json"), cfg.to_dict())
+    if changed:
+        raise ValueError(f"--resume: {', '.join(changed)} differ from the run in {cfg.output_dir}; resume it as it "
+                         f"was started (only {', '.join(sorted(RESUMABLE))}, the collect_* fields and policy.device may change) "
+                         f"or train into another --output_dir")
 
 
 def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, evaluate=None) -> Path:
@@ -139,20 +155,15 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
 
     root = Path(cfg.dataset_root)
     out = Path(cfg.output_dir)
+    last = out / CHECKPOINTS / "last"
+    if cfg.resume:
+        refuse_changed_resume(cfg, last)
     if dataset_layout(root) != "sequence":
         raise ValueError(f"--dataset.root={root} holds sibling groups, not sequences: pass it as --siblings_root")
     task = cfg.policy.trained_task = dataset_task(root, cfg.siblings_root)
     device = distributed.rank_device(device or cfg.policy.device or "cpu")
-    last = out / CHECKPOINTS / "last"
     start = 0
     if cfg.resume:
-        if not last.exists():
-            raise FileNotFoundError(f"--resume: no checkpoint at {last}")
-        changed = resume_changes(read_json(last / "pretrained_model" / "train_config.json"), cfg.to_dict())
-        if changed:
-            raise ValueError(f"--resume: {', '.join(changed)} differ from the run in {out}; resume it as it "
-                             f"was started (only {', '.join(sorted(RESUMABLE))}, the collect_* fields and policy.device may change) "
-                             f"or train into another --output_dir")
         policy = get_policy_class(cfg.policy.type).from_pretrained(last / "pretrained_model").to(device)
         start = read_json(last / "training_state" / "training_step.json")["step"]
     else:
@@ -183,6 +194,8 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
     episodes = train_split(root)
     if episodes is None:
         episodes = np.arange(cache.num_episodes)
+    if cfg.episode_policies:
+        episodes = np.intersect1d(episodes, selected_episodes(root, list(cfg.episode_policies), "episode_policies"))
     if cfg.max_episodes:
         if cfg.max_episodes > len(episodes):
             raise ValueError(f"max_episodes={cfg.max_episodes}: {root} has only {len(episodes)} train episodes")

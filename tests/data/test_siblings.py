@@ -46,12 +46,15 @@ def test_a_sibling_episode_is_a_root_and_its_candidates_outcomes(sibling_dataset
     assert record["initial_nc"] == pytest.approx(float(first[0]["observation.nc"]), abs=1e-6)
     outcomes = np.array([float(f["observation.nc"]) for f in first[1:]])
     assert record["final_nc"] == pytest.approx(outcomes.max(), abs=1e-6)
-    # every candidate starts from the root: a mis-pick leaves the root's NC, anything else changes it
+    # every candidate starts from the root: a mis-pick leaves the root's NC, anything else changes it; the
+    # oracle's stop (a no-op on cloth it calls flat) leaves it too, and is a stop, not a mis-pick
     for i in range(len(ds)):
         frame = ds[i]
         if bool(frame["observation.is_terminal"]):
             root_nc = float(ds[i - int(frame["frame_index"])]["observation.nc"])
-            assert bool(frame["next.mispick"]) == (float(frame["observation.nc"]) == root_nc)
+            unchanged = float(frame["observation.nc"]) == root_nc
+            stop = bool(frame["next.stop"])
+            assert bool(frame["next.mispick"]) == (unchanged and not stop)
 
 
 def test_same_recipe_same_sibling_bytes(sibling_dataset, tmp_path):

@@ -103,11 +103,11 @@ def test_report_lays_results_side_by_side_with_the_paper(oracle_result, tmp_path
     b = write_result(other, tmp_path / "b")["json"]
     assert main(["report", str(a), str(b), "--paper", "--out", str(tmp_path / "r")]) == 0
     text = (tmp_path / "r" / "report.md").read_text()
-    assert "| oracle | v2 |" in text and "| other | v2 |" in text and "| RGB2RGB (paper) (reported) | FleX |" in text
+    assert "| oracle | v3 |" in text and "| other | v3 |" in text and "| RGB2RGB (paper) (reported) | FleX |" in text
     assert text.count("| do nothing (initial NC) |") == 6  # a reference row in every table
     assert (tmp_path / "r" / "report.png").exists()
     tier2 = markdown_table([oracle_result], "tier 2")
-    assert tier2.count("\n") == 3 and "| do nothing (initial NC) | v2 | 1 |" in tier2
+    assert tier2.count("\n") == 3 and "| do nothing (initial NC) | v3 | 1 |" in tier2
     assert "different states" not in capsys.readouterr().err  # the same five states
 
 
@@ -128,7 +128,7 @@ def test_report_notes_other_steps_or_physics_and_shared_labels(oracle_result, tm
     b = write_result(fast, tmp_path / "b")["json"]
     assert main(["report", str(a), str(b)]) == 0
     err = capsys.readouterr().err
-    assert "differ in steps (5, 7)" in err and "differ in physics (v2, v1)" in err
+    assert "differ in steps (5, 7)" in err and "differ in physics (v3, v1)" in err
     assert "rows share a label (oracle); give each evaluation its own --label" in err
 
 
@@ -299,8 +299,8 @@ def test_report_by_tier_lays_out_the_papers_table_2(oracle_result, tmp_path, cap
     assert header == "| policy | physics | " + " | ".join(groups) + " |"
     s = oracle_result["summary"]
     expected = " | ".join(f"{s[g]['nc@5'][0]:.2f} / {s[g]['ni@5'][0]:.2f}" for g in groups)
-    assert rows[0] == f"| oracle | v2 | {expected} |" and rows[1].startswith("| x\\|y | v2 | ")
-    assert rows[2].startswith("| do nothing (initial NC) | v2 | ") and rows[2].endswith(
+    assert rows[0] == f"| oracle | v3 | {expected} |" and rows[1].startswith("| x\\|y | v3 | ")
+    assert rows[2].startswith("| do nothing (initial NC) | v3 | ") and rows[2].endswith(
         f"{s['all']['initial_nc']:.2f} / 0.00 |")
     assert rows[3] == "| RGB2RGB (paper) (reported) | FleX | " + " | ".join(
         paper_cell("RGB2RGB", g, 5) for g in groups) + " |"

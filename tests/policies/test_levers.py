@@ -236,7 +236,7 @@ def test_stop_rule_reads_the_mask_where_the_head_underrates_flat_cloth(env):
 
 
 def test_a_stop_ends_the_episode_and_is_no_mispick(tmp_path):
-    policy = _head_says(_policy(head="nc"), 0.99)
+    policy = _head_says(_policy(head="nc", trained_task="v3"), 0.99)  # as train() records it
     policy.save_pretrained(tmp_path / "m")
     result = evaluate(str(tmp_path / "m"), episodes=2, steps=3, overrides={"stop_gain": 0.005, "stop_nc": 0.0})
     for e in result["episodes"]:
