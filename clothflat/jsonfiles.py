@@ -18,6 +18,7 @@ def replacing(path: str | Path):
     next write replaces what a killed one left."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    tmp.unlink(missing_ok=True)  # what a killed write left (a file, or a link)
     try:
         yield tmp
         os.replace(tmp, path)

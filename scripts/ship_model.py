@@ -36,7 +36,7 @@ from clothflat.env import ClothConfig
 from clothflat.cli import key_values
 from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
 from clothflat.eval.runner import planet_actor
-from clothflat.jsonfiles import read_json
+from clothflat.jsonfiles import read_json, write_text
 from clothflat.policies.pretrained import SHIPPED_DIR, acting_words
 
 MAX_BYTES = 25 * 2**20
@@ -128,9 +128,7 @@ def recard(folder: Path, name: str, notes: str, banks: dict[str, list[dict]],
     end = next((i for i, line in enumerate(lines) if line.startswith("| weights |")), None)
     if end is None:
         raise SystemExit(f"--card-only: {card} has no '| weights |' row; it is not a card this script wrote")
-    staged = card.with_suffix(".md.staged")
-    staged.write_text("\n".join([*lines[:end + 1], *card_tail(name, notes, banks, earlier)]))
-    staged.replace(card)
+    write_text(card, "\n".join([*lines[:end + 1], *card_tail(name, notes, banks, earlier)]))  # atomic
     print(f"re-carded pretrained:{name} in {card}")
 
 
@@ -197,7 +195,6 @@ def main() -> None:
         f"| commit (shipped from) | `{commit}` |",
         f"| acting settings | {acting_words(staged, ', ')} |",
         f"| weights | {HALF_NOTE if args.half else 'float32, as trained'} |",
-
     ]
     (staged / "README.md").write_text("\n".join([*lines, *card_tail(args.name, args.notes, banks, earlier)]))
     size = sum(p.stat().st_size for p in staged.iterdir())

@@ -43,12 +43,17 @@ class CEMConfig:
         return max(2, round(self.population * self.elite_fraction))
 
 
-def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Whether pixel-space points (N, 2) fall on mask pixels (col = (x+1) W/2, row = (y+1) H/2, clipped)."""
-    height, width = mask.shape
+def pixel_index(points: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """The flat index row * W + col (N,) of the pixels that pixel-space points (N, 2) fall on: col = (x+1) W/2,
+    row = (y+1) H/2, clipped to the image."""
     col = ((points[:, 0] + 1) * width / 2).long().clamp(0, width - 1)
     row = ((points[:, 1] + 1) * height / 2).long().clamp(0, height - 1)
-    return mask[row, col]
+    return row * width + col
+
+
+def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Whether pixel-space points (N, 2) fall on mask pixels (H, W) (`pixel_index`)."""
+    return mask.reshape(-1)[pixel_index(points, *mask.shape)]
 
 
 def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import shutil
 import time
 import warnings
@@ -21,7 +20,7 @@ from tqdm import tqdm
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.env.config import ClothConfig, task_framing
-from clothflat.jsonfiles import read_json
+from clothflat.jsonfiles import read_json, replacing
 from clothflat.training import distributed
 from clothflat.training.collect import SAVED, PlannerEpisodes, collect_round
 from clothflat.training.flags import TrainConfig
@@ -115,10 +114,8 @@ def save_checkpoint(out: Path, step: int, policy, optimizer, cfg: TrainConfig,
         shutil.rmtree(ckpt)
     tmp.rename(ckpt)
     last = out / CHECKPOINTS / "last"
-    link = last.with_name(".last.tmp")  # a new link renamed over the old one: `last` never goes missing
-    link.unlink(missing_ok=True)
-    link.symlink_to(ckpt.name)
-    os.replace(link, last)
+    with replacing(last) as link:  # a new link renamed over the old one: `last` never goes missing
+        link.symlink_to(ckpt.name)
     return ckpt
 
 

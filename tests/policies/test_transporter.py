@@ -12,8 +12,9 @@ from clothflat.cli import main
 from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.planning import on_mask
+from clothflat.planning.cem import pixel_index
 from clothflat.policies import TransporterConfig, TransporterPolicy
-from clothflat.policies.transporter.modeling_transporter import pixel_grid, pixel_index
+from clothflat.policies.transporter.modeling_transporter import pixel_grid
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.stock import selected_episodes
 from clothflat.training.train import train

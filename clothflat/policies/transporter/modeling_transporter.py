@@ -11,6 +11,7 @@ from torch import Tensor, nn
 
 from clothflat.data.augment import random_symmetry_batch
 from clothflat.env.coverage import mask_nc
+from clothflat.planning.cem import pixel_index
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
 from clothflat.policies.planet_clothpick.world_model import CHANNELS, to_model_images
 from clothflat.policies.pretrained import SafetensorsOnly
@@ -24,14 +25,6 @@ def pixel_grid(height: int, width: int, device=None) -> Tensor:
     ys = (torch.arange(height, device=device) + 0.5) * 2 / height - 1
     xs = (torch.arange(width, device=device) + 0.5) * 2 / width - 1
     return torch.stack(torch.meshgrid(xs, ys, indexing="xy"))
-
-
-def pixel_index(points: Tensor, height: int, width: int) -> Tensor:
-    """The flat index row * W + col (N,) of the pixels that pixel-space points (N, 2) fall on, as
-    `clothflat.planning.on_mask` reads them (clipped to the image)."""
-    col = ((points[:, 0] + 1) * width / 2).long().clamp(0, width - 1)
-    row = ((points[:, 1] + 1) * height / 2).long().clamp(0, height - 1)
-    return row * width + col
 
 
 def pick_channel(picks: Tensor, height: int, width: int, sigma: float) -> Tensor:
