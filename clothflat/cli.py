@@ -245,6 +245,10 @@ def _view(args: argparse.Namespace) -> None:
         views.view_dataset(args.source, args.episode, args.save)
     elif args.kind == "rollout":
         views.view_rollout(args.source, args.episode, args.save)
+    elif args.kind == "particles":
+        errors = views.view_particles(args.source, args.episode, args.save)
+        print("mean distance to the true vertices after the action: " +
+              ", ".join(f"{k} {1000 * v:.1f} mm" for k, v in errors.items()))
     else:
         views.view_model(args.source, args.dataset, args.episode, args.save)
     print(f"wrote {args.save}" if args.save else "sent to the rerun viewer")
@@ -393,12 +397,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_report)
 
     view = sub.add_parser("view", help="rerun views: a dataset episode, an eval rollout, a model's predictions")
-    view.add_argument("kind", choices=["dataset", "rollout", "model", "crumple"], help="what the source is")
+    view.add_argument("kind", choices=["dataset", "rollout", "model", "crumple", "particles"],
+                      help="what the source is (particles: a VCD checkpoint, its predicted points for one action)")
     view.add_argument("source", nargs="+",
                       help="dataset folder, eval result.json, checkpoint folder, or a crumple's seed; "
                            "`view model --figure` takes several checkpoints")
     view.add_argument("--episode", type=int, default=0,
-                      help="the episode: a dataset's episode index, or the position in a result's episodes")
+                      help="the episode: a dataset's episode index, the position in a result's episodes, or "
+                           "(view particles) the eval-bank state")
     view.add_argument("--dataset", help="for `view model`: the dataset whose episode to reconstruct")
     view.add_argument("--save", help="write a .rrd recording instead of spawning the viewer")
     view.add_argument("--figure", help="for `view model`: write the reconstruction figure (a PNG, a row per "

@@ -154,11 +154,14 @@ FLAGS = ("mispick", "stop", "is_terminal")  # the boolean columns a batch carrie
 
 
 def to_lerobot_batch(b: dict, keys: tuple[str, ...]) -> dict[str, torch.Tensor]:
-    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm), and the
-    `next.mispick`, `next.stop` and `observation.is_terminal` flags (B, T) that the windows have."""
+    """Cache windows as LeRobot batch tensors: images (B, T, C, H, W) in [0, 1] (depth in mm), the
+    `next.mispick`, `next.stop` and `observation.is_terminal` flags (B, T) that the windows have, and the
+    replayed `observation.vertices` (B, T, V, 3) where the cache holds them."""
     out = {"action": torch.from_numpy(b["action"]), "next.reward": torch.from_numpy(b["reward"]),
            "observation.nc": torch.from_numpy(b["nc"]), "action_is_pad": torch.from_numpy(b["is_pad"])}
     out.update({SCALARS[name][0]: torch.from_numpy(np.ascontiguousarray(b[name])) for name in FLAGS if name in b})
+    if "vertices" in b:  # replayed for a particle model (clothflat.data.particles)
+        out["observation.vertices"] = torch.from_numpy(np.ascontiguousarray(b["vertices"]))
     out.update(lerobot_images(b, keys))
     return out
 

@@ -18,13 +18,13 @@ from clothflat.env.config import DEFAULT_PHYSICS, physics_name_or_none, task_fra
 from clothflat.experts import POLICIES, make_policy
 from clothflat.jsonfiles import read_json
 from clothflat.policies import (DreamerPolicy, PixelSACPolicy, PlaNetClothPickPolicy, SLACPolicy, TransporterPolicy,
-                                VSFPolicy)
+                                VCDPolicy, VSFPolicy)
 from clothflat.policies.pretrained import is_pretrained, resolve_pretrained, shipped_models
 from clothflat.threads import share_cores
 
 NO_OP = "no-op"  # do nothing: the initial NC, the reference row of every table
 OWN_POLICIES = {cls.name: cls for cls in (PlaNetClothPickPolicy, DreamerPolicy, PixelSACPolicy, SLACPolicy,
-                                          TransporterPolicy, VSFPolicy)}
+                                          TransporterPolicy, VCDPolicy, VSFPolicy)}
 
 
 def apply_acting(config, overrides: dict) -> None:
@@ -41,7 +41,7 @@ def apply_acting(config, overrides: dict) -> None:
 
 
 class PolicyActor:
-    """One of clothflat's own policies (planet_clothpick, dreamer, pixel_sac, slac, transporter, vsf), as it is in memory,
+    """One of clothflat's own policies (planet_clothpick, dreamer, pixel_sac, slac, transporter, vcd, vsf), as it is in memory,
     acting through `select_action`."""
 
     def __init__(self, policy):

@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from clothflat.data.cache import build_cache, cache_batch, sibling_batch
 from clothflat.data.lerobot_io import CLOTHFLAT_META
+from clothflat.data.particles import build_vertex_cache
 from clothflat.env.config import ClothConfig, task_framing
 from clothflat.jsonfiles import read_json, replacing
 from clothflat.training import distributed
@@ -197,6 +198,11 @@ def train(cfg: TrainConfig, device: str | None = None, progress: bool = True, ev
         if cfg.max_episodes > len(episodes):
             raise ValueError(f"max_episodes={cfg.max_episodes}: {root} has only {len(episodes)} train episodes")
         episodes = episodes[: cfg.max_episodes]
+    if getattr(c, "needs_vertices", False):  # a particle model: the vertices of its episodes, replayed once
+        if world > 1:
+            raise ValueError(f"{c.type} replays the dataset's vertices in one process: train it without torchrun "
+                             f"({world} ranks)")
+        cache.arrays["vertices"] = build_vertex_cache(root, cache, episodes, progress=progress)
     siblings = build_cache(cfg.siblings_root, progress=progress) if cfg.siblings_root else None
     sibling_episodes = train_split(Path(cfg.siblings_root)) if siblings is not None else None
     keys = tuple(dict.fromkeys(c.input_keys + c.output_keys))

@@ -45,6 +45,31 @@ def crumple_blueprint(physics: tuple[str, ...]) -> rrb.Blueprint:
                                         column_shares=[5, 1]), collapse_panels=True)
 
 
+def particles_blueprint() -> rrb.Blueprint:
+    """The point clouds in 3-D beside the images before and after the action, the numbers at the side."""
+    images = rrb.Vertical(*(rrb.Spatial2DView(origin=f"/images/{when}", name=f"rgb {when}") for when in ("before", "after")))
+    return rrb.Blueprint(rrb.Horizontal(rrb.Spatial3DView(origin="/particles", name="points: predicted and true"),
+                                        images, rrb.TextDocumentView(origin="/info", name="prediction"),
+                                        column_shares=[4, 2, 1]), collapse_panels=True)
+
+
+PARTICLE_COLOURS = {"before": (150, 150, 150), "predicted": (255, 150, 30), "seen_after": (40, 200, 90),
+                    "true_vertices_after": (60, 120, 255)}
+
+
+def log_particles(rec: rr.RecordingStream, obs: dict, after: dict, before: np.ndarray, mesh_edges: np.ndarray,
+                  predicted: np.ndarray, seen_after: np.ndarray, vertices_after: np.ndarray) -> None:
+    """A particle model's one-action prediction: the visible points before with the mesh edges kept (grey),
+    the predicted points (orange), the visible points after (green) and the true vertices after (blue)."""
+    for when, image in (("before", obs["rgb"]), ("after", after["rgb"])):
+        rec.log(f"images/{when}", rr.Image(image), static=True)
+    clouds = {"before": before, "predicted": predicted, "seen_after": seen_after, "true_vertices_after": vertices_after}
+    for name, points in clouds.items():
+        rec.log(f"particles/{name}", rr.Points3D(points, colors=[PARTICLE_COLOURS[name]], radii=0.004), static=True)
+    rec.log("particles/before/mesh", rr.LineStrips3D(before[mesh_edges.T], colors=[(120, 120, 120)], radii=0.0008),
+            static=True)
+
+
 def open_recording(name: str, save: str | Path | None, model_keys: tuple[str, ...] = (),
                    layout: rrb.Blueprint | None = None) -> rr.RecordingStream:
     """A recording that writes `save` (headless) or, without it, spawns the viewer; `layout` replaces the

@@ -1,4 +1,4 @@
-"""`clothflat view dataset|rollout|model|crumple`: gather an episode (or crumples) and log it with `recording`."""
+"""`clothflat view dataset|rollout|model|crumple|particles`: gather an episode (or crumples) and log it with `recording`."""
 
 from __future__ import annotations
 
@@ -11,13 +11,14 @@ import torch
 from clothflat.data.cache import build_cache
 from clothflat.data.lerobot_io import observation_to_lerobot, read_episode_table
 from clothflat.env import ClothConfig, ClothFlattenEnv, CrumpleConfig, load_states
+from clothflat.env.config import DEFAULT_PHYSICS
 from clothflat.env.coverage import normalised_improvement
 from clothflat.env.fidelity import close_pairs
 from clothflat.eval.report import load_results
-from clothflat.eval.runner import planet_actor
+from clothflat.eval.runner import CheckpointActor, checkpoint_dir, planet_actor
 from clothflat.policies.planet_clothpick.world_model import DEPTH_SCALE, TABLE_DEPTH, to_model_images
 from clothflat.viewer.recording import (crumple_blueprint, log_cem, log_crumple, log_episode, log_model_views,
-                                        open_recording)
+                                        log_particles, open_recording, particles_blueprint)
 
 
 def dataset_episode(root: str | Path, index: int) -> tuple[dict, dict]:
@@ -164,3 +165,45 @@ def _model_scale(key: str, images: np.ndarray) -> np.ndarray:
     if key == "rgb":
         x = x / 255.0
     return to_model_images({key: x})[key].numpy()
+
+
+def view_particles(checkpoint: str | Path, index: int, save: str | Path | None = None) -> dict[str, float]:
+    """Log a VCD checkpoint's prediction for its planned action on eval-bank state `index` beside what the
+    simulator does: the visible points before, the predicted points, the visible points and the true
+    vertices after, and the mesh edges its edge GNN kept. Returns the mean distance (m) from the predicted
+    points, and from the unmoved points (doing nothing's prediction), to the nearest true vertex after."""
+    policy = CheckpointActor(checkpoint_dir(str(checkpoint))).policy
+    if policy.name != "vcd":
+        raise ValueError(f"view particles shows a VCD model's point clouds; {checkpoint} is a {policy.name} checkpoint")
+    task = policy.config.trained_task or DEFAULT_PHYSICS
+    bank = load_states("eval", task)
+    if not 0 <= index < len(bank):
+        raise ValueError(f"--episode {index}: the {task} eval bank has states 0-{len(bank) - 1}")
+    env = ClothFlattenEnv(ClothConfig.for_physics(task))
+    try:
+        obs, info = env.reset(options={"state": bank[index]})
+        scene = policy.scene(torch.from_numpy(obs["depth"][..., 0]).float(), torch.from_numpy(obs["mask"]))
+        policy.reset()
+        with torch.no_grad():
+            actions, cells, now = policy.plan(scene)
+            best = int(cells.argmax())
+            mesh = policy.mesh_logits(scene) > 0
+            predicted = scene.points + policy.displacements([scene], [mesh], actions[best:best + 1])[0]
+        after, _, _, _, info_after = env.step(actions[best].numpy())
+    finally:
+        env.close()
+    seen_after = policy.scene(torch.from_numpy(after["depth"][..., 0]).float(), torch.from_numpy(after["mask"])).points
+    truth = torch.from_numpy(info_after["vertices"]).float()
+    errors = {name: float(torch.cdist(points, truth).min(dim=1).values.mean())
+              for name, points in (("predicted", predicted), ("unmoved", scene.points))}
+    rec = open_recording(f"particles-{Path(checkpoint).name}-{index}", save, layout=particles_blueprint())
+    log_particles(rec, obs, after, scene.points.numpy(), scene.edges[:, mesh].numpy(), predicted.numpy(),
+                  seen_after.numpy(), truth.numpy())
+    lines = [f"## VCD {Path(checkpoint).name}, eval state {index} ({task})", "",
+             f"- action (pick x, y, place x, y): {np.round(actions[best].numpy(), 3).tolist()}",
+             f"- NC {info['nc']:.3f} -> {info_after['nc']:.3f}; cells covered {int(now)} -> {int(cells[best])} predicted",
+             f"- mean distance to the nearest true vertex after: predicted {1000 * errors['predicted']:.1f} mm, "
+             f"unmoved {1000 * errors['unmoved']:.1f} mm"]
+    rec.log("info", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.flush()
+    return errors

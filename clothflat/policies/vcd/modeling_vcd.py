@@ -1,0 +1,186 @@
+"""VCDPolicy: an edge GNN that tells mesh edges from folds among the visible points and a dynamics GNN that
+moves the points under a pick-and-place, trained on replayed vertices; it plans by random shooting on the
+predicted points' coverage."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
+
+from clothflat.env.config import DEFAULT_PHYSICS, ClothConfig
+from clothflat.env.coverage import mask_nc
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
+from clothflat.policies.pretrained import SafetensorsOnly
+from clothflat.policies.vcd.configuration_vcd import VCDConfig
+from clothflat.policies.vcd.graph import (GraphNet, mesh_labels, nearest_vertices, observed_points, occupied_cells,
+                                          radius_edges)
+
+CANDIDATE_CHUNK = 25  # candidates per pass of the dynamics GNN when planning (their edges: a few 10k rows)
+
+
+@dataclass
+class Scene:
+    """One observation's graph: points (P, 3), candidate edges (2, E) and their features (E, 4)."""
+
+    points: Tensor
+    edges: Tensor
+    edge_features: Tensor
+
+
+def pixel_to_world_xy(points: Tensor, half_extent: float) -> Tensor:
+    """Pixel-space points (..., 2) to world xy (m): x along columns, y up (rows run down)."""
+    return torch.stack([points[..., 0] * half_extent, -points[..., 1] * half_extent], dim=-1)
+
+
+def world_to_pixel_xy(xy: Tensor, half_extent: float) -> Tensor:
+    return torch.stack([xy[..., 0] / half_extent, -xy[..., 1] / half_extent], dim=-1)
+
+
+class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
+    """VCD on the visible point cloud: connectivity by the edge GNN, one-action dynamics by the dynamics GNN,
+    the pick-and-place whose predicted points cover most cells (or none, when doing nothing covers most)."""
+
+    config_class = VCDConfig
+    name = "vcd"
+
+    def __init__(self, config: VCDConfig, dataset_stats=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = c = config
+        self.edge_net = GraphNet(1, 4, c.width, c.edge_blocks, 1, edge_outputs=True)
+        self.dynamics = GraphNet(7, 5, c.width, c.blocks, 3)
+        self.reset()
+
+    @property
+    def half_extent(self) -> float:
+        """The view's half side (m) of the task the model was trained on."""
+        return ClothConfig.for_physics(self.config.trained_task or DEFAULT_PHYSICS).view_half_extent
+
+    def get_optim_params(self):
+        return self.parameters()
+
+    def reset(self):
+        """Restart the planner's random stream (same seed, same actions)."""
+        self.stopped = False
+        self._planner_rng = torch.Generator().manual_seed(self.config.seed)
+
+    def scene(self, depth: Tensor, mask: Tensor) -> Scene:
+        """The graph of one observation: depth (H, W) in metres, mask (H, W) bool."""
+        c = self.config
+        points = observed_points(depth.cpu(), mask.cpu(), self.half_extent, c.voxel).to(depth.device)
+        edges = radius_edges(points, c.edge_radius)
+        offset = points[edges[1]] - points[edges[0]]
+        features = torch.cat([offset, offset.norm(dim=1, keepdim=True)], dim=1) * c.displacement_scale
+        return Scene(points, edges, features)
+
+    def mesh_logits(self, scene: Scene) -> Tensor:
+        """The edge GNN's logit (E,) that each candidate edge is a mesh edge."""
+        heights = scene.points[:, 2:] * self.config.displacement_scale
+        return self.edge_net(heights, scene.edges, scene.edge_features)[:, 0]
+
+    def node_features(self, points: Tensor, action: Tensor) -> Tensor:
+        """Per-point inputs (P, 7) of the dynamics GNN under one pick-and-place (4,) in pixel space."""
+        c = self.config
+        pick, place = pixel_to_world_xy(action[:2], self.half_extent), pixel_to_world_xy(action[2:], self.half_extent)
+        to_pick = pick[None] - points[:, :2]
+        near = (to_pick.norm(dim=1, keepdim=True) < c.grasp_reach).to(points.dtype)
+        drag = (place - pick)[None].expand(len(points), -1)
+        metric = torch.cat([points[:, 2:], to_pick, drag, to_pick.norm(dim=1, keepdim=True)], dim=1)
+        return torch.cat([metric * c.displacement_scale, near], dim=1)
+
+    def displacements(self, scenes: list[Scene], meshes: list[Tensor], actions: Tensor) -> list[Tensor]:
+        """The predicted displacement (P_i, 3) in metres of each scene's points under its action (N, 4), the
+        scenes batched into one graph."""
+        c = self.config
+        nodes, edges, features, sizes, offset = [], [], [], [], 0
+        for scene, mesh, action in zip(scenes, meshes, actions):
+            nodes.append(self.node_features(scene.points, action))
+            edges.append(scene.edges + offset)
+            features.append(torch.cat([scene.edge_features, mesh[:, None].to(scene.edge_features.dtype)], dim=1))
+            sizes.append(len(scene.points))
+            offset += len(scene.points)
+        out = self.dynamics(torch.cat(nodes), torch.cat(edges, dim=1), torch.cat(features)) / c.displacement_scale
+        return list(out.split(sizes))
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """The edge GNN's cross-entropy against the mesh labels plus the dynamics GNN's squared error (in
+        decimetres) against the replayed displacement of each point's nearest vertex, over the windows whose
+        transition lies inside an episode with replayed vertices."""
+        c = self.config
+        if "observation.vertices" not in batch:
+            raise ValueError("vcd trains on replayed vertices: the batch has no observation.vertices (train it "
+                             "with `clothflat train`, which replays them; clothflat.data.particles)")
+        images = batch_images(batch, ("depth", "mask"))
+        vertices = batch["observation.vertices"].float()
+        valid = ~batch["action_is_pad"][:, 1].bool() & torch.isfinite(vertices).flatten(1).all(dim=1)
+        if "observation.is_terminal" in batch:
+            valid &= ~batch["observation.is_terminal"][:, 0].bool()
+        resolution = int(round(vertices.shape[2] ** 0.5))
+        scenes, labels, targets, actions = [], [], [], []
+        for b in torch.nonzero(valid)[:, 0].tolist():
+            scene = self.scene(images["depth"][b, 0, 0], images["mask"][b, 0, 0] > 0.5)
+            if len(scene.points) < 2:
+                continue
+            matched = nearest_vertices(scene.points, vertices[b, 0])
+            scenes.append(scene)
+            labels.append(mesh_labels(scene.edges, matched, resolution, c.mesh_reach))
+            targets.append((vertices[b, 1] - vertices[b, 0])[matched])
+            actions.append(batch["action"][b, 0].float())
+        if not scenes:  # nothing to learn from in this batch: a zero loss that still reaches every parameter
+            zero = 0.0 * sum(p.sum() for p in self.parameters())
+            return zero, {"edge_loss": 0.0, "dynamics_loss": 0.0, "edge_accuracy": 0.0, "transitions": 0.0}
+        logits = torch.cat([self.mesh_logits(s) for s in scenes])
+        label = torch.cat(labels).float()
+        edge_loss = F.binary_cross_entropy_with_logits(logits, label) if len(label) else logits.sum() * 0.0
+        predicted = torch.cat(self.displacements(scenes, labels, torch.stack(actions)))
+        dynamics_loss = F.mse_loss(predicted * c.displacement_scale, torch.cat(targets) * c.displacement_scale)
+        accuracy = float(((logits > 0) == label.bool()).float().mean()) if len(label) else 0.0
+        return edge_loss + dynamics_loss, {"edge_loss": float(edge_loss.detach()),
+                                           "dynamics_loss": float(dynamics_loss.detach()), "edge_accuracy": accuracy,
+                                           "transitions": len(scenes) / len(valid)}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)
+
+    @torch.no_grad()
+    def plan(self, scene: Scene) -> tuple[Tensor, Tensor, Tensor]:
+        """Random shooting: candidate actions (N, 4), the cells their predicted points cover (N,), and the
+        cells the points cover now (doing nothing)."""
+        c = self.config
+        mesh = self.mesh_logits(scene) > 0
+        picks = scene.points[torch.randint(len(scene.points), (c.candidates,), generator=self._planner_rng).to(
+            scene.points.device), :2]
+        places = torch.rand(c.candidates, 2, generator=self._planner_rng).to(scene.points.device) * 2 - 1
+        actions = torch.cat([world_to_pixel_xy(picks, self.half_extent).clamp(-1, 1), places], dim=1)
+        cells = []
+        for chunk in actions.split(CANDIDATE_CHUNK):
+            moved = self.displacements([scene] * len(chunk), [mesh] * len(chunk), chunk)
+            cells.append(occupied_cells(torch.stack([scene.points + d for d in moved]), c.voxel))
+        return actions, torch.cat(cells), occupied_cells(scene.points[None], c.voxel)[0]
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The candidate (1, 4) whose predicted points cover most cells; a no-op (`stopped`) when doing
+        nothing covers as many, when the observed mask reads NC >= `stop_nc`, or when too little cloth is seen
+        to plan on."""
+        c = self.config
+        device = next(self.parameters()).device
+        batch = {k: v[:1].to(device) for k, v in batch.items() if isinstance(v, Tensor)}
+        mask = observed_mask(batch)
+        if mask is None or "observation.images.depth" not in batch:
+            raise ValueError("vcd plans on the visible point cloud: the observation needs observation.images.depth "
+                             "and observation.images.mask")
+        self.stopped = c.stop_nc is not None and mask_nc(mask, c.stop_mask_scale) >= c.stop_nc
+        scene = self.scene(batch_images(batch, ("depth",))["depth"][0, 0, 0], mask)
+        if self.stopped or len(scene.points) < 2:
+            self.stopped = True
+            return no_op_action(mask, device)
+        actions, cells, now = self.plan(scene)
+        best = int(cells.argmax())
+        self.stopped = bool(cells[best] <= now)
+        return no_op_action(mask, device) if self.stopped else actions[best:best + 1]
