@@ -56,6 +56,22 @@ def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return mask.reshape(-1)[pixel_index(points, *mask.shape)]
 
 
+def onto_mask(action: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """The pick-and-places (N, 4) with each pick that falls off `mask` (H, W) moved to the centre of the
+    nearest mask pixel (the place moved with it, so the drag is kept), clipped to [-1, 1]: an actor's
+    action projected onto the observed cloth, as ClothMaskPick restricts the planner's samples. Unchanged
+    without a mask or with an empty one."""
+    if mask is None or not bool(mask.any()):
+        return action
+    height, width = mask.shape
+    rows, cols = torch.nonzero(mask, as_tuple=True)
+    cells = torch.stack([(cols.float() + 0.5) * 2 / width - 1, (rows.float() + 0.5) * 2 / height - 1], -1).to(action)
+    off = ~on_mask(action[:, :2], mask.to(action.device))
+    nearest = cells[torch.cdist(action[:, :2], cells).argmin(dim=1)]
+    shift = torch.where(off[:, None], nearest - action[:, :2], torch.zeros_like(nearest))
+    return (action + torch.cat([shift, shift], dim=1)).clamp(-1, 1)
+
+
 def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,
              generator: torch.Generator | None = None, device: torch.device | str = "cpu",
              trace: list | None = None,

@@ -73,11 +73,13 @@ def test_dreamer_trains_saves_and_acts_through_the_eval_runner(dataset, env, tmp
     mode = policy.select_action(observation_to_lerobot(obs))[0].numpy()
     assert np.array_equal(mode, actions[0])
     assert on_mask(torch.from_numpy(actions[1][None, :2]), torch.from_numpy(obs["mask"]))[0]
+    projected = np.asarray(make_actor(str(folder), 0, mask_pick=True)(obs, info))
+    assert on_mask(torch.from_numpy(projected[None, :2]), torch.from_numpy(obs["mask"]))[0]
 
 
 def test_bad_dreamer_fields_are_named():
     for field, value in (("controller", "sky"), ("discount", 2.0), ("imagination_horizon", 0),
-                         ("actor_lr", -1.0), ("action_local", True)):
+                         ("actor_lr", -1.0), ("action_local", True), ("mask_pick", "yes")):
         with pytest.raises(ValueError, match=field):
             DreamerConfig(device="cpu", **{field: value})
 

@@ -1,5 +1,6 @@
-"""SAC from pixels (DrQ-SAC, CURL-SAC): the losses reach only their own parameters, the critic learns,
-save/load act identically, actions are valid, bad fields are named, the presets build."""
+"""SAC and IQL from pixels (DrQ-SAC, CURL-SAC, IQL): the losses reach only their own parameters, the critic
+learns, save/load act identically, actions are valid, a stop is a terminal with `terminal_at_stop`, picks are
+projected onto the mask with `mask_pick`, bad fields are named, the presets build."""
 
 import json
 
@@ -10,6 +11,7 @@ import torch
 from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.eval.runner import make_actor
+from clothflat.planning import on_mask, onto_mask
 from clothflat.policies import PixelSACConfig, PixelSACPolicy
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
@@ -78,14 +80,62 @@ def test_sac_trains_and_acts_identically_after_loading(dataset, env, tmp_path):
     assert a.shape == (4,) and np.all(np.abs(a) <= 1) and np.array_equal(a, b)
 
 
+def test_iql_losses_reach_their_own_parameters_and_no_temperature(dataset):
+    batch = cache_batch(build_cache(dataset), 8, 2, np.random.default_rng(0), ("rgb",))
+    policy = _policy(variant="iql")
+    grads, info = _grads(policy, batch)
+    assert {"critic", "value", "actor", "advantage", "q"} <= set(info) and "temperature_loss" not in info
+    assert grads["log_temperature"] is None and all(grads[n] is None for n in grads if n.startswith("target."))
+    assert all(grads[n] is not None and grads[n].abs().sum() > 0 for n in grads if n.startswith(("actor.", "value.")))
+    # the value and actor losses read detached features: without them the encoder's gradient is the critic's
+    policy.value.requires_grad_(False), policy.actor.requires_grad_(False)
+    critic_only, _ = _grads(policy, batch)
+    for name in grads:
+        if name.startswith("critic.encoder."):
+            assert torch.allclose(grads[name], critic_only[name]), name
+
+
+@pytest.mark.parametrize("variant", ["drq", "iql"])
+def test_a_stop_is_a_terminal_with_terminal_at_stop(dataset, variant):
+    batch = cache_batch(build_cache(dataset), 8, 2, np.random.default_rng(0), ("rgb",))
+    batch["action_is_pad"][:] = False
+    batch["next.stop"][:] = True
+    other = dict(batch, **{"observation.images.rgb": batch["observation.images.rgb"].clone()})
+    other["observation.images.rgb"][:, 1] = torch.rand_like(other["observation.images.rgb"][:, 1])
+    for terminal in (True, False):
+        policy = _policy(variant=variant, terminal_at_stop=terminal)
+        torch.manual_seed(1)
+        critic = policy(dict(batch))[1]["critic"]
+        torch.manual_seed(1)
+        critic_other = policy(other)[1]["critic"]
+        # the next frame reaches the target only through the bootstrap, which a terminal does not take
+        assert (critic == critic_other) == terminal, (variant, terminal)
+
+
+def test_picks_are_projected_onto_the_mask_with_the_drag_kept(env):
+    mask = torch.zeros(8, 8, dtype=torch.bool)
+    mask[2, 5] = True  # the pixel whose centre is (0.375, -0.375)
+    action = torch.tensor([[0.9, -0.9, 0.5, 0.0], [0.375, -0.375, -0.5, 0.5]])
+    projected = onto_mask(action, mask)
+    assert torch.allclose(projected[0], torch.tensor([0.375, -0.375, -0.025, 0.525]))
+    assert torch.equal(projected[1], action[1]) and torch.equal(onto_mask(action, torch.zeros(8, 8, dtype=bool)), action)
+    policy = _policy(mask_pick=True).eval()
+    obs, _ = env.reset(seed=4)
+    picked = policy.select_action(observation_to_lerobot(obs))
+    assert on_mask(picked[:, :2], torch.from_numpy(obs["mask"])).item() and bool(picked.abs().max() <= 1)
+
+
 def test_bad_sac_fields_are_named():
-    for field, value in (("variant", "ppo"), ("discount", 1.5), ("hidden", 0), ("temperature_lr", float("nan"))):
+    for field, value in (("variant", "ppo"), ("discount", 1.5), ("hidden", 0), ("temperature_lr", float("nan")),
+                         ("expectile", 1.5), ("iql_beta", 0), ("terminal_at_stop", "yes"), ("mask_pick", 1)):
         with pytest.raises(ValueError, match=field):
             PixelSACConfig(device="cpu", **{field: value})
 
 
 def test_the_sac_presets_build():
-    for name in ("drq-sac", "drq-sac-cpu", "curl-sac", "curl-sac-cpu"):
+    for name in ("drq-sac", "drq-sac-cpu", "curl-sac", "curl-sac-cpu", "iql-cpu"):
         policy = json.loads(open(f"policies/{name}.json").read())["policy"]
         assert policy.pop("type") == "pixel_sac"
-        assert PixelSACConfig(device="cpu", **policy).variant == name.split("-")[0]
+        config = PixelSACConfig(device="cpu", **policy)
+        assert config.variant == name.split("-")[0]
+        assert config.terminal_at_stop == config.mask_pick == (config.variant == "iql")  # IQL: the fair protocol

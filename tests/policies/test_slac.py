@@ -69,6 +69,8 @@ def test_slac_trains_saves_and_acts_with_both_controllers(dataset, env, tmp_path
         assert first[0].shape == (4,) and np.all(np.abs(first[0]) <= 1) and np.array_equal(*first)
         if controller == "cem":
             assert on_mask(torch.from_numpy(first[0][None, :2]), torch.from_numpy(obs["mask"]))[0]
+    projected = np.asarray(make_actor(str(folder), 0, mask_pick=True)(obs, info))
+    assert on_mask(torch.from_numpy(projected[None, :2]), torch.from_numpy(obs["mask"]))[0]
     policy = SLACPolicy.from_pretrained(folder).eval()
     batch = observation_to_lerobot(obs)
     a1 = policy.select_action(batch)
@@ -79,9 +81,26 @@ def test_slac_trains_saves_and_acts_with_both_controllers(dataset, env, tmp_path
     assert torch.equal(policy.select_action(batch), a1)
 
 
+def test_a_stop_is_a_terminal_with_terminal_at_stop(dataset):
+    batch = cache_batch(build_cache(dataset), 4, TINY["sequence_length"], np.random.default_rng(0), ("rgb",))
+    batch["action_is_pad"][:] = False
+    batch["next.stop"][:] = True
+    other = dict(batch, **{"observation.images.rgb": batch["observation.images.rgb"].clone()})
+    other["observation.images.rgb"][:, -1] = torch.rand_like(other["observation.images.rgb"][:, -1])
+    for terminal in (True, False):
+        torch.manual_seed(0)
+        policy = SLACPolicy(SLACConfig(device="cpu", terminal_at_stop=terminal, **TINY)).train()
+        critics = []
+        for images in (batch, other):
+            torch.manual_seed(1)
+            critics.append(policy(dict(images))[1]["critic"])
+        # the last frame reaches the critic only through the last step's bootstrap, which a terminal skips
+        assert (critics[0] == critics[1]) == terminal, terminal
+
+
 def test_bad_slac_fields_are_named():
     for field, value in (("controller", "sky"), ("z2", 0), ("sequence_length", 1), ("discount", -0.1),
-                         ("sac_lr", 0.0)):
+                         ("sac_lr", 0.0), ("terminal_at_stop", "no"), ("mask_pick", None)):
         with pytest.raises(ValueError, match=field):
             SLACConfig(device="cpu", **{field: value})
 

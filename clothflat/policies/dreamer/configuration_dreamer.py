@@ -20,8 +20,10 @@ class DreamerConfig(PlaNetClothPickConfig):
     frozen world model, and the value regresses the same returns. `latent` "gaussian" is Dreamer-N,
     "categorical" Dreamer-cat (DreamerV2's one-hot latents). Rewards in imagination come from the head:
     the learned reward (head "reward") or the paper's rule on the predicted NC and mis-pick (head "nc").
-    `controller` "actor" acts with the actor's mode; "cem" plans with ClothMaskPick-MPC on the world model
-    (every planet_clothpick acting field applies). Every other field is planet_clothpick's.
+    `controller` "actor" acts with the actor's mode (its pick moved onto the observed cloth mask with
+    `mask_pick`); "cem" plans with ClothMaskPick-MPC on the world model (every planet_clothpick acting field
+    applies). Imagination has no terminal: Dreamer has no continuation head here. Every other field is
+    planet_clothpick's.
     """
 
     imagination_horizon: int = 15
@@ -34,16 +36,19 @@ class DreamerConfig(PlaNetClothPickConfig):
     actor_lr: float = 8e-5
     value_lr: float = 8e-5
     controller: str = "actor"
+    mask_pick: bool = False
 
     def acting_fields(self) -> tuple[str, ...]:
-        """planet_clothpick's (for `controller` "cem") and the controller."""
-        return (*super().acting_fields(), "controller")
+        """planet_clothpick's (for `controller` "cem"), the controller and the actor's mask projection."""
+        return (*super().acting_fields(), "controller", "mask_pick")
 
     def check(self) -> None:
         """planet_clothpick's checks, then Dreamer's fields, each refused by name and value."""
         super().check()
         if self.controller not in ("actor", "cem"):
             raise ValueError(f"dreamer controller={self.controller!r}; choose one of ('actor', 'cem')")
+        if not isinstance(self.mask_pick, bool):
+            raise ValueError(f"dreamer mask_pick={self.mask_pick!r} must be true or false")
         if self.action_local:
             raise ValueError("dreamer action_local=True: imagined steps have no observation to sample features from")
         self.check_fields(integers={name: 1 for name in ("imagination_horizon", "actor_hidden", "actor_layers",

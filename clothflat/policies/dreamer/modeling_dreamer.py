@@ -8,9 +8,10 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from clothflat.env.rewards import PENALTY, paper_reward
+from clothflat.planning import onto_mask
 from clothflat.policies.dreamer.configuration_dreamer import DreamerConfig
 from clothflat.policies.gradients import frozen
-from clothflat.policies.planet_clothpick.modeling_planet_clothpick import PlaNetClothPickPolicy
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import PlaNetClothPickPolicy, observed_mask
 from clothflat.policies.planet_clothpick.rssm import RSSMState, mlp_head
 
 ACTION_DIM = 4
@@ -111,7 +112,8 @@ class DreamerPolicy(PlaNetClothPickPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The actor's mode (1, 4) for the current observation, or with controller "cem" a ClothMaskPick-MPC plan."""
+        """The actor's mode (1, 4) for the current observation (projected onto the observed mask with
+        `mask_pick`), or with controller "cem" a ClothMaskPick-MPC plan."""
         if self.config.controller == "cem":
             return super().select_action(batch, **kwargs)
         device = next(self.parameters()).device
@@ -119,6 +121,8 @@ class DreamerPolicy(PlaNetClothPickPolicy):
         encoded = self.encode_observation(batch)
         state = self.posterior(encoded, filtered=self.config.belief == "filter")
         action = self.actor(state.features(), sample=False)
+        if self.config.mask_pick:
+            action = onto_mask(action, observed_mask(batch))
         self.stopped = False
         self._belief = state
         self._last_input = self.model.action_input(action, encoded)

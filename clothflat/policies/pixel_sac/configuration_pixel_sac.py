@@ -1,4 +1,4 @@
-"""Configuration of SAC from pixels (registered with LeRobot as `pixel_sac`)."""
+"""Configuration of SAC and IQL from pixels (registered with LeRobot as `pixel_sac`)."""
 
 from __future__ import annotations
 
@@ -22,8 +22,16 @@ class PixelSACConfig(WindowPolicyConfig):
     and tanh; the critic's encoder learns from the critic (and CURL) loss, the actor reads its features
     detached. Twin Q networks and the actor are MLPs of `hidden` units; target networks follow by
     `critic_tau` (encoder `encoder_tau`); the temperature is learned towards entropy -4 from
-    `init_temperature`. Rewards are the dataset's (the paper's reward); episodes are truncated, not
-    terminated, so every target bootstraps with `discount`.
+    `init_temperature`. `variant` "iql" (Kostrikov et al., 2021: offline RL that never queries an action
+    outside the data) keeps the encoder, the twin critics and the actor and adds a value head: the critics
+    regress r + `discount` V(s'), V the `expectile` of the target critics' Q of the data's actions, and the
+    actor maximises the data actions' log-likelihood weighted by exp(`iql_beta` A), capped at
+    `iql_max_weight` (no temperature). Rewards are the dataset's (the paper's reward). Episodes are
+    truncated at their step limit, so those targets bootstrap; with `terminal_at_stop` a stop (`next.stop`,
+    the policy leaving the cloth alone) ends its episode: its target is its reward alone (the fair
+    protocol, docs/baselines.md), while without it every target bootstraps, as in the authors' code.
+    Acting: the actor's mode, its pick moved to the nearest pixel of the observed cloth mask with
+    `mask_pick` (the drag kept; `acting_fields`).
     """
 
     variant: str = "drq"
@@ -40,6 +48,11 @@ class PixelSACConfig(WindowPolicyConfig):
     optimizer_lr: float = 1e-3
     temperature_lr: float = 1e-4
     grad_clip_norm: float = 100.0
+    terminal_at_stop: bool = False
+    expectile: float = 0.7
+    iql_beta: float = 3.0
+    iql_max_weight: float = 100.0
+    mask_pick: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -48,11 +61,19 @@ class PixelSACConfig(WindowPolicyConfig):
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value."""
-        if self.variant not in ("drq", "curl"):
-            raise ValueError(f"pixel_sac variant={self.variant!r}; choose one of ('drq', 'curl')")
+        if self.variant not in ("drq", "curl", "iql"):
+            raise ValueError(f"pixel_sac variant={self.variant!r}; choose one of ('drq', 'curl', 'iql')")
+        for name in ("terminal_at_stop", "mask_pick"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"pixel_sac {name}={getattr(self, name)!r} must be true or false")
         self.check_fields(integers={"filters": 1, "feature_dim": 1, "hidden": 1, "augmentations": 1, "shift_pad": 0},
-                          fractions=("discount", "critic_tau", "encoder_tau"),
-                          positive=("init_temperature", "optimizer_lr", "temperature_lr"))
+                          fractions=("discount", "critic_tau", "encoder_tau", "expectile"),
+                          positive=("init_temperature", "optimizer_lr", "temperature_lr", "iql_beta",
+                                    "iql_max_weight"))
+
+    def acting_fields(self) -> tuple[str, ...]:
+        """The projection of the actor's pick onto the observed mask."""
+        return ("mask_pick",)
 
     # what clothflat's training loop reads
     @property

@@ -1,4 +1,4 @@
-"""PixelSACPolicy: soft actor-critic from 64x64 RGB (DrQ-SAC and CURL-SAC), trained offline by clothflat's
+"""PixelSACPolicy: soft actor-critic from 64x64 RGB (DrQ-SAC and CURL-SAC) and IQL, trained offline by clothflat's
 loop from one-step windows; `forward` returns the critic, actor, temperature (and contrastive) losses summed,
 each reaching only its own parameters."""
 
@@ -15,7 +15,8 @@ from torch import Tensor, nn
 
 from clothflat.policies.gradients import frozen
 from clothflat.policies.pixel_sac.configuration_pixel_sac import PixelSACConfig
-from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images
+from clothflat.planning import onto_mask
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, observed_mask
 from clothflat.policies.planet_clothpick.rssm import mlp_head
 from clothflat.policies.planet_clothpick.world_model import to_model_images
 from clothflat.policies.pretrained import SafetensorsOnly
@@ -48,19 +49,29 @@ class TanhGaussianActor(nn.Module):
         super().__init__()
         self.net = mlp_head(features, hidden, 2 * ACTION_DIM)
 
+    def gaussian(self, features: Tensor) -> tuple[Tensor, Tensor]:
+        """The pre-tanh Gaussian's mean and log-std (log-std squashed into LOG_STD_RANGE)."""
+        mean, log_std = self.net(features).chunk(2, dim=-1)
+        low, high = LOG_STD_RANGE
+        return mean, low + 0.5 * (high - low) * (torch.tanh(log_std) + 1)
+
     def forward(self, features: Tensor, sample: bool = True) -> tuple[Tensor, Tensor]:
         """(action, log-probability) with a reparameterised sample; without `sample` the mode and zeros."""
-        mean, log_std = self.net(features).chunk(2, dim=-1)
+        mean, log_std = self.gaussian(features)
         if not sample:
             return torch.tanh(mean), mean.new_zeros(mean.shape[0])
-        low, high = LOG_STD_RANGE
-        log_std = low + 0.5 * (high - low) * (torch.tanh(log_std) + 1)
         noise = torch.randn_like(mean)
-        u = mean + log_std.exp() * noise
-        action = torch.tanh(u)
+        action = torch.tanh(mean + log_std.exp() * noise)
         log_prob = (-0.5 * noise ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-        log_prob = log_prob - torch.log(1 - action ** 2 + 1e-6).sum(-1)
-        return action, log_prob
+        return action, log_prob - torch.log(1 - action ** 2 + 1e-6).sum(-1)
+
+    def log_prob(self, features: Tensor, action: Tensor) -> Tensor:
+        """The log-density (B,) of given actions (B, 4) in [-1, 1] (clipped to +-(1 - 1e-3) to stay finite)."""
+        mean, log_std = self.gaussian(features)
+        action = action.clamp(-1 + 1e-3, 1 - 1e-3)
+        noise = (torch.atanh(action) - mean) / log_std.exp()
+        log_prob = (-0.5 * noise ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        return log_prob - torch.log(1 - action ** 2 + 1e-6).sum(-1)
 
 
 class TwinQ(nn.Module):
@@ -96,7 +107,8 @@ def follow(target: nn.Module, online: nn.Module, tau: float) -> None:
 
 
 class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
-    """SAC from pixels with DrQ's augmented targets or CURL's contrastive encoder loss."""
+    """SAC from pixels with DrQ's augmented targets or CURL's contrastive encoder loss, or IQL on the same
+    encoder and heads."""
 
     config_class = PixelSACConfig
     name = "pixel_sac"
@@ -110,6 +122,7 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
         self.actor = TanhGaussianActor(c.feature_dim, c.hidden)
         self.log_temperature = nn.Parameter(torch.tensor(math.log(c.init_temperature)))
         self.curl_w = nn.Parameter(0.01 * torch.rand(c.feature_dim, c.feature_dim)) if c.variant == "curl" else None
+        self.value = mlp_head(c.feature_dim, c.hidden) if c.variant == "iql" else None
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
         self.reset()
 
@@ -117,13 +130,16 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
         learned = [*self.critic.parameters(), *self.actor.parameters()]
         if self.curl_w is not None:
             learned.append(self.curl_w)
+        if self.value is not None:
+            learned += list(self.value.parameters())
         return [{"params": learned}, {"params": [self.log_temperature], "lr": self.config.temperature_lr}]
 
     def reset(self):
-        self.stopped = False  # SAC never stops early
+        self.stopped = False  # an actor never stops early
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        """Losses on one-step windows (B, 2): images, `action`, `next.reward`, `action_is_pad`."""
+        """Losses on one-step windows (B, 2): images, `action`, `next.reward`, `action_is_pad` (and `next.stop`,
+        a terminal with `terminal_at_stop`)."""
         c = self.config
         if self.training:
             self._follow_targets()
@@ -133,37 +149,70 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
         reward = batch["next.reward"].reshape(action.shape[0], -1)[:, 0].float()
         pad = batch["action_is_pad"].bool()
         valid = ~(pad[:, 0] | pad[:, 1])
-        temperature = self.log_temperature.exp()
+        continues = torch.ones_like(reward)
+        if c.terminal_at_stop and "next.stop" in batch:
+            continues = 1.0 - batch["next.stop"].reshape(action.shape[0], -1)[:, 0].float()
         views = [self._shift(obs) for _ in range(c.augmentations)]
+        encoded = [self.critic.encoder(view) for view in views]  # the first also serves the actor and CURL
+        terms = (self._iql_terms if c.variant == "iql" else self._sac_terms)(
+            views, encoded, nxt, action, reward, continues, valid)
+        if self.curl_w is not None:
+            terms["curl"] = self._contrastive(encoded[0], self._shift(obs))
+        weights = {"curl": c.curl_scale}
+        loss = sum(weights.get(k, 1.0) * v for k, v in terms.items() if not k.startswith("_"))
+        if self.training:
+            self.updates += 1
+        info = {k.lstrip("_"): float(v.detach()) for k, v in terms.items()}
+        info["temperature"] = float(self.log_temperature.exp().detach())
+        return loss, info
+
+    def _critic_loss(self, encoded: list[Tensor], action: Tensor, target: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
+        """The twin critics' squared error against `target`, averaged over the augmented views, and the mean Q."""
+        loss = 0.0
+        for view_features in encoded:
+            q1, q2 = self.critic.q(view_features, action)
+            loss = loss + (((q1 - target) ** 2 + (q2 - target) ** 2)[valid]).mean() / len(encoded)
+        return loss, q1.detach().mean()
+
+    def _sac_terms(self, views, encoded, nxt, action, reward, continues, valid) -> dict[str, Tensor]:
+        """SAC's critic (targets averaged over `augmentations` shifts of the next frame, DrQ), actor and
+        temperature losses."""
+        c = self.config
+        temperature = self.log_temperature.exp()
         with torch.no_grad():
             targets = []
             for view in (self._shift(nxt) for _ in range(c.augmentations)):
                 next_action, next_log_prob = self.actor(self.critic.encoder(view))
                 q1, q2 = self.target.q(self.target.encoder(view), next_action)
-                targets.append(reward + c.discount * (torch.min(q1, q2) - temperature * next_log_prob))
+                targets.append(reward + c.discount * continues * (torch.min(q1, q2) - temperature * next_log_prob))
             target = torch.stack(targets).mean(0)
-        encoded = [self.critic.encoder(view) for view in views]  # the first also serves the actor and CURL
-        critic_loss = 0.0
-        for view_features in encoded:
-            q1, q2 = self.critic.q(view_features, action)
-            critic_loss = critic_loss + (((q1 - target) ** 2 + (q2 - target) ** 2)[valid]).mean() / len(views)
+        critic_loss, q = self._critic_loss(encoded, action, target, valid)
         features = encoded[0].detach()
         policy_action, log_prob = self.actor(features)
         with frozen(self.critic):
             q_pi = torch.min(*self.critic.q(features, policy_action))
         actor_loss = (temperature.detach() * log_prob - q_pi)[valid].mean()
-        target_entropy = -float(ACTION_DIM)
-        temperature_loss = (temperature * (-log_prob.detach() - target_entropy))[valid].mean()
-        terms = {"critic": critic_loss, "actor": actor_loss, "temperature_loss": temperature_loss}
-        loss = critic_loss + actor_loss + temperature_loss
-        if self.curl_w is not None:
-            terms["curl"] = self._contrastive(encoded[0], self._shift(obs))
-            loss = loss + c.curl_scale * terms["curl"]
-        if self.training:
-            self.updates += 1
-        info = {k: float(v.detach()) for k, v in terms.items()}
-        info.update(temperature=float(temperature.detach()), q=float(q1.detach().mean()))
-        return loss, info
+        temperature_loss = (temperature * (-log_prob.detach() + float(ACTION_DIM)))[valid].mean()  # entropy -4
+        return {"critic": critic_loss, "actor": actor_loss, "temperature_loss": temperature_loss, "_q": q}
+
+    def _iql_terms(self, views, encoded, nxt, action, reward, continues, valid) -> dict[str, Tensor]:
+        """IQL (Kostrikov et al., 2021): the critics regress r + discount V(s'), the value the `expectile` of
+        the target critics' Q of the data's actions, and the actor imitates the data's actions weighted by
+        exp(`iql_beta` advantage), capped at `iql_max_weight`; no action outside the data is ever scored."""
+        c = self.config
+        with torch.no_grad():
+            next_value = self.value(self.target.encoder(self._shift(nxt)))[:, 0]
+            target = reward + c.discount * continues * next_value
+            data_q = torch.min(*self.target.q(self.target.encoder(views[0]), action))
+        critic_loss, q = self._critic_loss(encoded, action, target, valid)
+        features = encoded[0].detach()
+        value = self.value(features)[:, 0]
+        gap = data_q - value
+        value_loss = (torch.where(gap > 0, c.expectile, 1 - c.expectile) * gap ** 2)[valid].mean()
+        weight = torch.exp(c.iql_beta * gap.detach()).clamp(max=c.iql_max_weight)
+        actor_loss = -(weight * self.actor.log_prob(features, action))[valid].mean()
+        return {"critic": critic_loss, "value": value_loss, "actor": actor_loss, "_q": q,
+                "_advantage": gap.detach()[valid].mean() if bool(valid.any()) else gap.new_zeros(())}
 
     def _shift(self, images: Tensor) -> Tensor:
         """A random shift of up to `shift_pad` pixels per image (DrQ's augmentation) in training."""
@@ -191,9 +240,10 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The actor's mode (1, 4) for the current observation."""
+        """The actor's mode (1, 4) for the current observation, its pick moved onto the observed cloth mask
+        with `mask_pick`."""
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
         images = to_model_images(batch_images(batch, ("rgb",)))["rgb"][:, 0]
         action, _ = self.actor(self.critic.encoder(images), sample=False)
-        return action
+        return onto_mask(action, observed_mask(batch)) if self.config.mask_pick else action

@@ -17,10 +17,12 @@ class SLACConfig(WindowPolicyConfig):
     p(z1' | z2, a), p(z2' | z1', z2, a) (shared by the posterior), q(z1' | x', z2, a), an image decoder
     and a reward model r(z, a, z'), trained by the ELBO on windows of `sequence_length` frames; SAC
     (twin Q, tanh-Gaussian actor, `sac_hidden` units, moving-average targets by `critic_tau`, learned
-    temperature) on the filtered latents, detached from the model. Episodes are truncated, so every
-    target bootstraps with `discount`. `controller` "actor" acts with the actor's mode; "cem" plans one
-    step with ClothMaskPick-MPC (`population` x `iterations`, picks on the observed mask) on the reward
-    model of the prior's next latent.
+    temperature) on the filtered latents, detached from the model. Episodes are truncated, so their
+    targets bootstrap with `discount`; with `terminal_at_stop` a stop (`next.stop`) ends its episode, its
+    target its reward alone (the fair protocol, docs/baselines.md). `controller` "actor" acts with the
+    actor's mode (its pick moved onto the observed cloth mask with `mask_pick`); "cem" plans one step with
+    ClothMaskPick-MPC (`population` x `iterations`, picks on the observed mask) on the reward model of the
+    prior's next latent.
     """
 
     z1: int = 32
@@ -43,6 +45,8 @@ class SLACConfig(WindowPolicyConfig):
     population: int = 2000
     iterations: int = 30
     elite_fraction: float = 0.1
+    terminal_at_stop: bool = False
+    mask_pick: bool = False
     seed: int = 0
 
     def __post_init__(self):
@@ -50,13 +54,16 @@ class SLACConfig(WindowPolicyConfig):
         self.check()
 
     def acting_fields(self) -> tuple[str, ...]:
-        """The controller and its CEM's size."""
-        return ("controller", "population", "iterations", "elite_fraction")
+        """The controller, its CEM's size and the actor's mask projection."""
+        return ("controller", "population", "iterations", "elite_fraction", "mask_pick")
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value."""
         if self.controller not in ("actor", "cem"):
             raise ValueError(f"slac controller={self.controller!r}; choose one of ('actor', 'cem')")
+        for name in ("terminal_at_stop", "mask_pick"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"slac {name}={getattr(self, name)!r} must be true or false")
         self.check_fields(integers={"z1": 1, "z2": 1, "hidden": 1, "cnn_depth": 1, "embedding": 1, "sac_hidden": 1,
                                     "sequence_length": 2, "population": 2, "iterations": 1},
                           fractions=("discount", "critic_tau", "elite_fraction"),

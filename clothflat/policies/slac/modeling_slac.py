@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
-from clothflat.planning import CEMConfig, cem_plan
+from clothflat.planning import CEMConfig, cem_plan, onto_mask
 from clothflat.policies.gradients import frozen
 from clothflat.policies.pixel_sac.modeling_pixel_sac import ACTION_DIM, TanhGaussianActor, TwinQ, follow
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, observed_mask
@@ -145,11 +145,14 @@ class SLACPolicy(SafetensorsOnly, PreTrainedPolicy):
         terms, z, step = self.model.loss(images, actions, rewards, valid)
         z, z_next = z[:, :-1][step].detach(), z[:, 1:][step].detach()
         action, reward = actions[:, :-1][step], rewards[:, :-1][step]
+        continues = torch.ones_like(reward)
+        if c.terminal_at_stop and "next.stop" in batch:
+            continues = 1.0 - batch["next.stop"].float().reshape(actions.shape[:2])[:, :-1][step]
         temperature = self.log_temperature.exp()
         with torch.no_grad():
             next_action, next_log_prob = self.actor(z_next)
-            target = reward + c.discount * (torch.min(*self.target(z_next, next_action))
-                                            - temperature * next_log_prob)
+            target = reward + c.discount * continues * (torch.min(*self.target(z_next, next_action))
+                                                        - temperature * next_log_prob)
         q1, q2 = self.critic(z, action)
         terms["critic"] = ((q1 - target) ** 2 + (q2 - target) ** 2).mean()
         policy_action, log_prob = self.actor(z)
@@ -183,6 +186,8 @@ class SLACPolicy(SafetensorsOnly, PreTrainedPolicy):
         self._belief = (z1, z2)
         if c.controller == "actor":
             action = self.actor(torch.cat([z1, z2], -1), sample=False)[0]
+            if c.mask_pick:
+                action = onto_mask(action, observed_mask(batch))
         else:
             action = cem_plan(self._scorer(z1, z2), CEMConfig(c.population, c.iterations, c.elite_fraction),
                               observed_mask(batch), self._planner_rng, device)[:1]
