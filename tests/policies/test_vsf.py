@@ -39,14 +39,15 @@ def test_a_kernel_with_one_weight_beside_its_centre_shifts_the_frame_by_one_pixe
     assert moved[:, 1, :, 4, 5].eq(1).all() and float(moved[:, 1].sum()) == 6.0
 
 
-def test_the_scored_mask_is_the_full_prediction_s_mask():
+def test_the_score_counts_the_cloth_pixels_of_the_full_prediction():
     policy = _policy().eval()
     frame = torch.rand(1, 5, 64, 64) - 0.5
     actions = torch.rand(6, 2, 4) * 2 - 1
     with torch.no_grad():
         full = policy.rollout(frame.expand(6, -1, -1, -1), actions)[:, -1, policy.mask_channel]
         scored = policy.coverage_scorer(frame)(actions)
-    assert torch.allclose((full + 0.5).clamp(0, 1).sum(dim=(1, 2)), scored, atol=1e-3)
+    expected = (full + 0.5 > 0.5).sum(dim=(1, 2)).float()
+    assert (scored - expected).abs().max() <= 2 and expected.std() > 0  # pixels within rounding of 0.5 may differ
 
 
 def test_loss_falls_on_a_repeated_batch_and_ignores_frames_past_the_episode(dataset):

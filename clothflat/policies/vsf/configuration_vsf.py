@@ -29,8 +29,8 @@ class VSFConfig(WindowPolicyConfig):
     previous prediction (the first from the data), `mask_weight` on the mask channel.
 
     Acting (`acting_fields`): CEM over `horizon` pick-and-places (`population`, `iterations`,
-    `elite_fraction`; picks restricted to the observed cloth mask when `mask_pick`) maximising the predicted
-    mask's pixels after the last; it stops (a no-op off the cloth, `policy.stopped`) when the observed mask
+    `elite_fraction`; picks restricted to the observed cloth mask when `mask_pick`) maximising the pixels the
+    predicted mask after the last calls cloth (above 0.5); it stops (a no-op off the cloth, `policy.stopped`) when the observed mask
     reads an NC of at least `stop_nc` (pixels over `stop_mask_scale`), or when the model predicts that
     doing nothing covers more than the plan's first action (doing nothing is a candidate, as in VCD).
     """

@@ -176,11 +176,15 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
         return self.select_action(batch).unsqueeze(1)
 
     def coverage_scorer(self, frame: Tensor):
-        """score(actions (N, H, 4)) -> the predicted cloth mask's pixels (N,) after the last action."""
+        """score(actions (N, H, 4)) -> the pixels (N,) that the predicted mask after the last action calls cloth
+        (above 0.5). Counted, not summed: a blurred prediction spreads mask over more pixels than the cloth
+        covers, and CEM finds the actions whose predictions blur most (summing the soft mask, the planner
+        lowered NC on three eval states of a 1,000-update model from 0.67, 0.82 and 0.42 to 0.47, 0.37 and
+        0.41 in four actions)."""
 
         def score(actions: Tensor) -> Tensor:
-            return torch.cat([self.predicted_mask(frame.expand(len(chunk), -1, -1, -1), chunk).sum(dim=(1, 2))
-                              for chunk in actions.split(SCORE_CHUNK)])
+            return torch.cat([(self.predicted_mask(frame.expand(len(chunk), -1, -1, -1), chunk) > 0.5).sum(dim=(1, 2))
+                              for chunk in actions.split(SCORE_CHUNK)]).float()
 
         return score
 
