@@ -35,14 +35,20 @@ from clothflat.data.lerobot_io import CLOTHFLAT_META
 from clothflat.env import ClothConfig
 from clothflat.cli import key_values
 from clothflat.eval.report import DO_NOTHING_LABEL, load_results, markdown_table
-from clothflat.eval.runner import planet_actor
+from clothflat.eval.runner import make_actor
 from clothflat.jsonfiles import read_json, write_text
-from clothflat.policies.pretrained import SHIPPED_DIR, acting_words
+from clothflat.policies.pretrained import SHIPPED_DIR
 
 MAX_BYTES = 25 * 2**20
 HALF_NOTE = ("float16 (cast to float32 on loading; planning is chaotic, so only results measured on these "
              "weights hold for them)")
 NAME = re.compile(r"[a-z0-9][a-z0-9-]*")
+# the card's first line, by policy type
+DESCRIPTIONS = {
+    "planet_clothpick": "A PlaNet-ClothPick world model (clothflat's `planet_clothpick` policy) acting with ClothMaskPick-MPC.",
+    "transporter": "A Transporter-style pick-and-place imitation policy (clothflat's `transporter` policy): a pick "
+                   "heatmap read on the observed cloth mask and a place heatmap given the pick.",
+}
 
 
 def dataset_rows(folder: Path) -> str:
@@ -57,6 +63,11 @@ def dataset_rows(folder: Path) -> str:
         f"{cloth['solver_iterations']} solver iterations, noslip {cloth['noslip_iterations']}, cloth-cloth contact "
         f"{'on' if cloth.get('self_collision') else 'off'}; `cloth_config` in `meta/clothflat.json`) |",
         f"| dataset sha256 (`clothflat.data.hub.dataset_digest`) | `{dataset_digest(folder)}` |"])
+
+
+def acting_text(config) -> str:
+    """A policy config's acting settings as KEY=VALUE (values as JSON), as `clothflat eval --planner` takes them."""
+    return ", ".join(f"{key}={json.dumps(getattr(config, key))}" for key in config.acting_fields()) or "none"
 
 
 def half_precision(weights: Path) -> None:
@@ -169,7 +180,9 @@ def main() -> None:
     source = Path(args.checkpoint)
     source = source / "pretrained_model" if (source / "pretrained_model").is_dir() else source
     planner = key_values(args.planner)
-    planet_actor(str(source), "ship_model.py", **planner)  # loads it; checks the settings as eval --planner does
+    policy = make_actor(str(source), 0, **planner).policy  # loads it; checks the settings as eval --planner does
+    if policy.name not in DESCRIPTIONS:
+        raise ValueError(f"{source} is a {policy.name} checkpoint; ship_model.py ships {', '.join(DESCRIPTIONS)}")
     config = read_json(source / "config.json")
     config.update(planner)
     train_config = read_json(source / "train_config.json")
@@ -186,14 +199,14 @@ def main() -> None:
     step = read_json(step_file)["step"] if step_file.exists() else "?"
     lines = [
         f"# pretrained:{args.name}", "",
-        "A PlaNet-ClothPick world model (clothflat's `planet_clothpick` policy) acting with ClothMaskPick-MPC.",
+        DESCRIPTIONS[policy.name],
         "", "| | |", "|---|---|",
         *rows,
         f"| training command | `{args.command}` |",
         f"| seed | {train_config.get('seed')} |",
         f"| updates | {step} |",
         f"| commit (shipped from) | `{commit}` |",
-        f"| acting settings | {acting_words(staged, ', ')} |",
+        f"| acting settings | {acting_text(policy.config)} |",
         f"| weights | {HALF_NOTE if args.half else 'float32, as trained'} |",
     ]
     (staged / "README.md").write_text("\n".join([*lines, *card_tail(args.name, args.notes, banks, earlier)]))

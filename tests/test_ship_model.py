@@ -171,3 +171,13 @@ def test_card_only_rewrites_notes_and_tables_and_keeps_the_shipped_rows(tmp_path
     card = (shipped / "cpu-small" / "README.md").read_text()
     assert "## Results: eval bank" not in card and card.count("## Results: held-out bank") == 1
     assert "measured after shipping" not in card
+
+
+def test_the_card_names_the_policy_type_and_its_acting_settings():
+    from clothflat.policies import PlaNetClothPickConfig, TransporterConfig
+
+    module = _ship_model()
+    assert set(module.DESCRIPTIONS) == {"planet_clothpick", "transporter"}
+    text = module.acting_text(TransporterConfig(device="cpu", stop_nc=0.95))
+    assert text == "mask_pick=true, stop_nc=0.95, stop_mask_scale=433.0"
+    assert "view_screen=0" in module.acting_text(PlaNetClothPickConfig(device="cpu"))
