@@ -201,7 +201,8 @@ def view_particles(checkpoint: str | Path, index: int, save: str | Path | None =
                   seen_after.numpy(), truth.numpy())
     lines = [f"## VCD {Path(checkpoint).name}, eval state {index} ({task})", "",
              f"- action (pick x, y, place x, y): {np.round(actions[best].numpy(), 3).tolist()}",
-             f"- NC {info['nc']:.3f} -> {info_after['nc']:.3f}; cells covered {int(now)} -> {int(cells[best])} predicted",
+             f"- NC {info['nc']:.3f} -> {info_after['nc']:.3f}; area covered {1e4 * float(now):.0f} -> "
+             f"{1e4 * float(cells[best]):.0f} cm^2 predicted",
              f"- mean distance to the nearest true vertex after: predicted {1000 * errors['predicted']:.1f} mm, "
              f"unmoved {1000 * errors['unmoved']:.1f} mm"]
     rec.log("info", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)

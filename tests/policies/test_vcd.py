@@ -15,7 +15,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.data.particles import build_vertex_cache
 from clothflat.planning import on_mask
 from clothflat.policies import VCDConfig, VCDPolicy
-from clothflat.policies.vcd.graph import mesh_labels, observed_points, occupied_cells, radius_edges
+from clothflat.policies.vcd.graph import covered_area, mesh_labels, observed_points, radius_edges
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
 from clothflat.viewer.views import view_particles
@@ -37,9 +37,12 @@ def test_a_flat_square_becomes_one_point_per_voxel_at_its_height():
     assert torch.allclose(points[:, 2], torch.full((16,), 0.1), atol=1e-6)
     assert float(points[:, 0].min()) == pytest.approx(-0.25 + 0.125 / 2, abs=1e-6)
     assert torch.equal(observed_points(depth, mask, 0.5, 0.125), points)  # the same order every time
-    assert occupied_cells(points[None], 0.125).tolist() == [16]
     heap = torch.full_like(points, 0.01)  # every point on one spot
-    assert occupied_cells(torch.stack([points, heap]), 0.125).tolist() == [16, 1]
+    spread = points * 3  # the same points three times as far apart: discs that no longer overlap
+    area = covered_area(torch.stack([points, heap, spread]), radius=0.1, cell=0.01)
+    assert area[0] == pytest.approx(0.6 ** 2, rel=0.15)  # the patch (0.5 m) and a disc's reach around it, about
+    assert area[1] == pytest.approx(torch.pi * 0.1 ** 2, rel=0.1)  # one disc
+    assert area[2] > 1.5 * area[0] and area[2] <= 16 * torch.pi * 0.1 ** 2 * 1.1  # at most 16 discs
 
 
 def test_radius_edges_are_symmetric_and_mesh_labels_follow_the_vertex_grid():
@@ -96,7 +99,7 @@ def test_plans_pick_on_the_cloth_within_bounds_and_stop(env):
     actions, cells, now = policy.plan(scene)
     assert actions.shape == (6, 4) and bool(actions.abs().max() <= 1) and cells.shape == (6,)
     assert on_mask(actions[:, :2], torch.from_numpy(obs["mask"])).float().mean() > 0.8  # picks on visible points
-    assert int(now) == int(occupied_cells(scene.points[None], policy.config.voxel)[0])
+    assert float(now) == pytest.approx(float(covered_area(scene.points[None], policy.config.coverage_radius, 0.004)[0]))
     action = policy.select_action(observation_to_lerobot(obs))[0]
     assert action.shape == (4,) and bool(action.abs().max() <= 1)
     policy.config.stop_nc, policy.config.stop_mask_scale = 0.5, float(obs["mask"].sum()) / 0.6
@@ -127,7 +130,7 @@ def test_trains_and_evaluates(dataset, tmp_path):
 
 def test_bad_fields_are_named():
     for field, value in (("voxel", 0), ("edge_radius", -1.0), ("mesh_reach", -1), ("width", 0), ("blocks", 0),
-                         ("candidates", 0), ("stop_nc", 1.5), ("grasp_reach", float("nan"))):
+                         ("candidates", 0), ("stop_nc", 1.5), ("grasp_reach", float("nan")), ("coverage_radius", 0)):
         with pytest.raises(ValueError, match=field):
             VCDConfig(device="cpu", **{field: value})
     with pytest.raises(ValueError, match="--policy.candidates=0"):

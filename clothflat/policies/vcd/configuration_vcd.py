@@ -27,8 +27,9 @@ class VCDConfig(WindowPolicyConfig):
     the whole action, which is what the planner needs and what one core can afford.
 
     Acting (`acting_fields`): random shooting over `candidates` pick-and-places (the pick on a random
-    visible point, the place uniform over the view) and doing nothing, scored by the xy cells of side
-    `voxel` that the predicted points occupy; the best is taken, doing nothing as a stop (a no-op off the
+    visible point, the place uniform over the view) and doing nothing, scored by the xy area that discs of
+    `coverage_radius` around the predicted points cover (points at the voxel spacing overlap, spread ones
+    cover more); the best is taken, doing nothing as a stop (a no-op off the
     cloth, `policy.stopped`), as it is when the observed mask reads NC >= `stop_nc` (pixels over
     `stop_mask_scale`).
     """
@@ -45,6 +46,7 @@ class VCDConfig(WindowPolicyConfig):
     grad_clip_norm: float = 10.0
     # Acting
     candidates: int = 100
+    coverage_radius: float = 0.015
     stop_nc: float | None = 0.99
     stop_mask_scale: float = 433.0
     seed: int = 0
@@ -55,14 +57,14 @@ class VCDConfig(WindowPolicyConfig):
 
     def acting_fields(self) -> tuple[str, ...]:
         """The planner's candidates and the stop rule."""
-        return ("candidates", "stop_nc", "stop_mask_scale")
+        return ("candidates", "coverage_radius", "stop_nc", "stop_mask_scale")
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value (also after acting overrides)."""
         self.check_fields(integers={"mesh_reach": 0, "width": 1, "blocks": 1, "edge_blocks": 1, "candidates": 1,
                                     "seed": 0},
                           positive=("voxel", "edge_radius", "grasp_reach", "displacement_scale", "optimizer_lr",
-                                    "grad_clip_norm", "stop_mask_scale"))
+                                    "grad_clip_norm", "coverage_radius", "stop_mask_scale"))
         if self.stop_nc is not None:
             self.check_fields(fractions=("stop_nc",))
 

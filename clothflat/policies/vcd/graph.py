@@ -1,6 +1,6 @@
 """Point clouds and graphs for VCD: the visible cloth back-projected from the depth image and voxelised,
 radius graphs built with `torch.cdist` (a few hundred points), mesh-edge labels from the replayed vertices,
-message passing by `index_add_`, and the coverage of a point set."""
+message passing by `index_add_`, and the area a point set covers."""
 
 from __future__ import annotations
 
@@ -49,15 +49,20 @@ def mesh_labels(edges: Tensor, matched: Tensor, resolution: int, reach: int) -> 
     return torch.maximum((ix[src] - ix[dst]).abs(), (iy[src] - iy[dst]).abs()) <= reach
 
 
-def occupied_cells(points: Tensor, cell: float) -> Tensor:
-    """How many distinct xy cells of side `cell` points (N, P, 3) occupy, per set (N,): the coverage VCD plans
-    on, in cells."""
-    keys = torch.floor(points[..., :2] / cell).long()
-    keys = keys - keys.flatten(0, 1).min(dim=0).values  # non-negative
+def covered_area(points: Tensor, radius: float, cell: float) -> Tensor:
+    """The xy area (N,) in m^2 that the union of discs of `radius` around points (N, P, 3) covers, on a grid
+    of side `cell`: the coverage VCD plans on. Points closer than two radii overlap, so a patch of points at
+    the voxel spacing covers about its own area and the same points spread apart cover more, up to P discs."""
+    reach = int(radius // cell)
+    steps = torch.arange(-reach, reach + 1, device=points.device)
+    offsets = torch.cartesian_prod(steps, steps)
+    offsets = offsets[(offsets.float() * cell).norm(dim=1) <= radius]  # the disc's cells
+    keys = torch.floor(points[..., :2] / cell).long()[:, :, None, :] + offsets[None, None]  # (N, P, D, 2)
+    keys = keys - keys.flatten(0, 2).min(dim=0).values  # non-negative
     span = int(keys.max()) + 1
-    flat = keys[..., 0] * span + keys[..., 1] + torch.arange(len(points))[:, None] * span * span
+    flat = keys[..., 0] * span + keys[..., 1] + torch.arange(len(points), device=points.device)[:, None, None] * span * span
     unique = torch.unique(flat)
-    return torch.bincount(unique // (span * span), minlength=len(points))
+    return torch.bincount(unique // (span * span), minlength=len(points)).float() * cell ** 2
 
 
 def mlp(inputs: int, width: int, outputs: int, layers: int = 3, norm: bool = True) -> nn.Sequential:

@@ -16,10 +16,11 @@ from clothflat.env.coverage import mask_nc
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
 from clothflat.policies.pretrained import SafetensorsOnly
 from clothflat.policies.vcd.configuration_vcd import VCDConfig
-from clothflat.policies.vcd.graph import (GraphNet, mesh_labels, nearest_vertices, observed_points, occupied_cells,
+from clothflat.policies.vcd.graph import (GraphNet, covered_area, mesh_labels, nearest_vertices, observed_points,
                                           radius_edges)
 
 CANDIDATE_CHUNK = 25  # candidates per pass of the dynamics GNN when planning (their edges: a few 10k rows)
+COVERAGE_CELL = 0.004  # m: the grid on which the discs around the points are counted
 
 
 @dataclass
@@ -42,7 +43,7 @@ def world_to_pixel_xy(xy: Tensor, half_extent: float) -> Tensor:
 
 class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
     """VCD on the visible point cloud: connectivity by the edge GNN, one-action dynamics by the dynamics GNN,
-    the pick-and-place whose predicted points cover most cells (or none, when doing nothing covers most)."""
+    the pick-and-place whose predicted points cover most area (or none, when doing nothing covers most)."""
 
     config_class = VCDConfig
     name = "vcd"
@@ -149,8 +150,8 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
 
     @torch.no_grad()
     def plan(self, scene: Scene) -> tuple[Tensor, Tensor, Tensor]:
-        """Random shooting: candidate actions (N, 4), the cells their predicted points cover (N,), and the
-        cells the points cover now (doing nothing)."""
+        """Random shooting: candidate actions (N, 4), the area (m^2) their predicted points cover (N,), and the
+        area the points cover now (doing nothing); each point a disc of `coverage_radius`."""
         c = self.config
         mesh = self.mesh_logits(scene) > 0
         picks = scene.points[torch.randint(len(scene.points), (c.candidates,), generator=self._planner_rng).to(
@@ -160,13 +161,13 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
         cells = []
         for chunk in actions.split(CANDIDATE_CHUNK):
             moved = self.displacements([scene] * len(chunk), [mesh] * len(chunk), chunk)
-            cells.append(occupied_cells(torch.stack([scene.points + d for d in moved]), c.voxel))
-        return actions, torch.cat(cells), occupied_cells(scene.points[None], c.voxel)[0]
+            cells.append(covered_area(torch.stack([scene.points + d for d in moved]), c.coverage_radius, COVERAGE_CELL))
+        return actions, torch.cat(cells), covered_area(scene.points[None], c.coverage_radius, COVERAGE_CELL)[0]
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The candidate (1, 4) whose predicted points cover most cells; a no-op (`stopped`) when doing
-        nothing covers as many, when the observed mask reads NC >= `stop_nc`, or when too little cloth is seen
+        """The candidate (1, 4) whose predicted points cover most area; a no-op (`stopped`) when doing
+        nothing covers as much, when the observed mask reads NC >= `stop_nc`, or when too little cloth is seen
         to plan on."""
         c = self.config
         device = next(self.parameters()).device
