@@ -200,7 +200,7 @@ def view_particles(checkpoint: str | Path, index: int, save: str | Path | None =
     log_particles(rec, obs, after, scene.points.numpy(), scene.edges[:, mesh].numpy(), predicted.numpy(),
                   seen_after.numpy(), truth.numpy())
     lines = [f"## VCD {Path(checkpoint).name}, eval state {index} ({task})", "",
-             f"- action (pick x, y, place x, y): {np.round(actions[best].numpy(), 3).tolist()}",
+             f"- action (pick x, y, place x, y): {[round(float(x), 3) for x in actions[best]]}",
              f"- NC {info['nc']:.3f} -> {info_after['nc']:.3f}; area covered {1e4 * float(now):.0f} -> "
              f"{1e4 * float(cells[best]):.0f} cm^2 predicted",
              f"- mean distance to the nearest true vertex after: predicted {1000 * errors['predicted']:.1f} mm, "
