@@ -94,7 +94,12 @@ def _card_acting_settings(name: str) -> dict:
     return {key: json.loads(value) for key, value in re.findall(r'(\w+)=("[^"]*"|[^,\s]+)', row.split("|")[2])}
 
 
-@pytest.mark.parametrize("name", shipped_models())
+def _world_models() -> list[str]:
+    return [name for name in shipped_models()
+            if json.loads((SHIPPED_DIR / name / "config.json").read_text())["type"] == "planet_clothpick"]
+
+
+@pytest.mark.parametrize("name", _world_models())
 def test_each_card_states_the_acting_settings_its_config_acts_with(name):
     # a field the card leaves out (added after it was written) must be at its default: off
     acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained(f"pretrained:{name}")))
@@ -122,3 +127,26 @@ def test_shipped_mask_scale_is_what_the_env_shows_near_flat(name, physics):
     finally:
         env.close()
     assert mask_nc_scale(pixels, nc, 0.9) == pytest.approx(config["stop_mask_scale"], rel=0.01)
+
+
+def test_the_shipped_transporter_loads_by_name_and_picks_on_the_cloth(env):
+    import torch
+
+    from clothflat.eval.runner import make_actor
+    from clothflat.planning import on_mask
+    from clothflat.policies import TransporterPolicy
+
+    folder = resolve_pretrained("pretrained:cpu-transporter")
+    policy = TransporterPolicy.from_pretrained(folder)
+    assert (policy.config.trained_task, policy.config.width, policy.config.mask_pick) == ("v3", 8, True)
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 2**20  # it must fit the device carry's headroom
+    card = (folder / "README.md").read_text()
+    assert card.startswith("# pretrained:cpu-transporter\n") and "Transporter-style" in card
+    for fact in ("dataset sha256", "training command", "seed", "commit"):
+        assert fact in card, fact
+    assert _card_acting_settings("cpu-transporter") == {"mask_pick": True, "stop_nc": policy.config.stop_nc,
+                                                        "stop_mask_scale": policy.config.stop_mask_scale}
+    obs, info = env.reset(options={"state": load_states("eval", "v3")[60]})
+    action = np.asarray(make_actor("pretrained:cpu-transporter", 0)(obs, info))
+    assert action.shape == (4,) and np.all(np.abs(action) <= 1)
+    assert on_mask(torch.from_numpy(action[None, :2]).float(), torch.from_numpy(obs["mask"]))[0]
