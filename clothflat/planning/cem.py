@@ -51,6 +51,13 @@ def pixel_index(points: torch.Tensor, height: int, width: int) -> torch.Tensor:
     return row * width + col
 
 
+def pixel_centres(mask: torch.Tensor) -> torch.Tensor:
+    """The pixel-space centres (N, 2) of the pixels of a mask (H, W) bool, in row-major order."""
+    height, width = mask.shape
+    rows, cols = torch.nonzero(mask, as_tuple=True)
+    return torch.stack([(cols.float() + 0.5) * 2 / width - 1, (rows.float() + 0.5) * 2 / height - 1], -1)
+
+
 def on_mask(points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Whether pixel-space points (N, 2) fall on mask pixels (H, W) (`pixel_index`)."""
     return mask.reshape(-1)[pixel_index(points, *mask.shape)]
@@ -63,9 +70,7 @@ def onto_mask(action: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     without a mask or with an empty one."""
     if mask is None or not bool(mask.any()):
         return action
-    height, width = mask.shape
-    rows, cols = torch.nonzero(mask, as_tuple=True)
-    cells = torch.stack([(cols.float() + 0.5) * 2 / width - 1, (rows.float() + 0.5) * 2 / height - 1], -1).to(action)
+    cells = pixel_centres(mask).to(action)
     off = ~on_mask(action[:, :2], mask.to(action.device))
     nearest = cells[torch.cdist(action[:, :2], cells).argmin(dim=1)]
     shift = torch.where(off[:, None], nearest - action[:, :2], torch.zeros_like(nearest))

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 
+from clothflat.env.coverage import mask_nc
+
 IMAGE_KEY = "observation.images.{}"
 
 
@@ -72,6 +74,26 @@ class WindowPolicyConfig(PreTrainedConfig):
             value = getattr(self, name)
             if not (_is_finite_number(value) and value > 0):
                 raise ValueError(f"{self.type} {name}={value!r} must be a finite number > 0")
+
+
+@dataclass
+class MaskStopConfig(WindowPolicyConfig):
+    """A window config with the stop rule read off the observed cloth mask: the policy stops (a no-op off the
+    cloth) once the mask's pixels over `stop_mask_scale` (its pixels per unit of NC near flat: 433 at task
+    v3) read an NC of at least `stop_nc`; None never stops."""
+
+    stop_nc: float | None = 0.99
+    stop_mask_scale: float = 433.0
+
+    def check_stop_rule(self) -> None:
+        """Refuse a bad `stop_nc` or `stop_mask_scale` by name and value."""
+        self.check_fields(positive=("stop_mask_scale",))
+        if self.stop_nc is not None:
+            self.check_fields(fractions=("stop_nc",))
+
+    def mask_reads_flat(self, mask) -> bool:
+        """Whether the observed mask (H, W) bool says the cloth is flat enough to stop."""
+        return self.stop_nc is not None and mask_nc(mask, self.stop_mask_scale) >= self.stop_nc
 
 
 def _is_finite_number(value) -> bool:

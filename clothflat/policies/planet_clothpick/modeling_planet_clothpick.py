@@ -14,6 +14,7 @@ from clothflat.data.augment import VIEW_MATRICES, VIEWS, add_noise, quantise, ra
 from clothflat.env.coverage import mask_nc
 from clothflat.env.rewards import LARGE_ACTION, PENALTY, paper_reward
 from clothflat.planning import CEMConfig, cem_plan, on_mask
+from clothflat.planning.cem import pixel_centres
 from clothflat.policies.planet_clothpick.configuration_planet_clothpick import IMAGE_KEY, PlaNetClothPickConfig
 from clothflat.policies.planet_clothpick.rssm import RSSMState
 from clothflat.policies.planet_clothpick.world_model import Encoded, LossWeights, WorldModel, to_model_images
@@ -62,9 +63,7 @@ def no_op_action(mask: Tensor | None, device) -> Tensor:
     corners = torch.tensor([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]], device=device) * 0.98
     best = corners[0]
     if mask is not None and bool(mask.any()):
-        rows, cols = torch.nonzero(mask, as_tuple=True)
-        height, width = mask.shape
-        cloth = torch.stack([(cols.float() + 0.5) * 2 / width - 1, (rows.float() + 0.5) * 2 / height - 1], -1)
+        cloth = pixel_centres(mask).to(device)
         best = corners[torch.cdist(corners, cloth).min(dim=1).values.argmax()]
     return torch.cat([best, best])[None]
 

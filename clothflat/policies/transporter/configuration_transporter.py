@@ -7,13 +7,13 @@ from dataclasses import dataclass
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from clothflat.policies.config_base import WindowPolicyConfig
+from clothflat.policies.config_base import MaskStopConfig
 from clothflat.policies.planet_clothpick.world_model import expand_keys
 
 
 @PreTrainedConfig.register_subclass("transporter")
 @dataclass
-class TransporterConfig(WindowPolicyConfig):
+class TransporterConfig(MaskStopConfig):
     """Behaviour cloning of pick-and-place demonstrations with two fully-convolutional heatmaps, after
     Transporter Networks (Zeng et al., 2020) and its cloth variants (Seita et al., 2021).
 
@@ -40,8 +40,6 @@ class TransporterConfig(WindowPolicyConfig):
     optimizer_lr: float = 1e-4
     grad_clip_norm: float = 10.0
     mask_pick: bool = True
-    stop_nc: float | None = 0.99
-    stop_mask_scale: float = 433.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -63,9 +61,8 @@ class TransporterConfig(WindowPolicyConfig):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"transporter {name}={getattr(self, name)!r} must be true or false")
         self.check_fields(integers={"width": 1, "levels": 0}, positive=("pick_sigma", "optimizer_lr",
-                                                                         "grad_clip_norm", "stop_mask_scale"))
-        if self.stop_nc is not None:
-            self.check_fields(fractions=("stop_nc",))
+                                                                         "grad_clip_norm"))
+        self.check_stop_rule()
 
     # what clothflat's training loop reads
     @property

@@ -10,7 +10,6 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
 from clothflat.data.augment import random_symmetry_batch
-from clothflat.env.coverage import mask_nc
 from clothflat.planning.cem import pixel_index
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
 from clothflat.policies.planet_clothpick.world_model import CHANNELS, to_model_images
@@ -144,7 +143,7 @@ class TransporterPolicy(SafetensorsOnly, PreTrainedPolicy):
         if mask is None:
             raise ValueError("transporter picks on the observed cloth mask: the observation has no "
                              "observation.images.mask")
-        self.stopped = c.stop_nc is not None and mask_nc(mask, c.stop_mask_scale) >= c.stop_nc
+        self.stopped = c.mask_reads_flat(mask)
         if self.stopped:
             return no_op_action(mask, device)
         x = self.net_input({k: v[:, 0] for k, v in batch_images(batch, c.image_keys).items()})

@@ -7,12 +7,12 @@ from dataclasses import dataclass
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from clothflat.policies.config_base import WindowPolicyConfig
+from clothflat.policies.config_base import MaskStopConfig
 
 
 @PreTrainedConfig.register_subclass("vcd")
 @dataclass
-class VCDConfig(WindowPolicyConfig):
+class VCDConfig(MaskStopConfig):
     """Visible Connectivity Dynamics (Lin et al., 2022) on clothflat's task, sized for one CPU core.
 
     The observation's visible cloth is a point cloud: the depth image's mask pixels back-projected (the
@@ -47,8 +47,6 @@ class VCDConfig(WindowPolicyConfig):
     # Acting
     candidates: int = 100
     coverage_radius: float = 0.015
-    stop_nc: float | None = 0.99
-    stop_mask_scale: float = 433.0
     seed: int = 0
 
     def __post_init__(self):
@@ -64,9 +62,8 @@ class VCDConfig(WindowPolicyConfig):
         self.check_fields(integers={"mesh_reach": 0, "width": 1, "blocks": 1, "edge_blocks": 1, "candidates": 1,
                                     "seed": 0},
                           positive=("voxel", "edge_radius", "grasp_reach", "displacement_scale", "optimizer_lr",
-                                    "grad_clip_norm", "coverage_radius", "stop_mask_scale"))
-        if self.stop_nc is not None:
-            self.check_fields(fractions=("stop_nc",))
+                                    "grad_clip_norm", "coverage_radius"))
+        self.check_stop_rule()
 
     # what clothflat's training loop reads
     needs_vertices = True  # batches carry `observation.vertices`, replayed (clothflat.data.particles)

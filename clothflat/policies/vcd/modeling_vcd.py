@@ -12,7 +12,6 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor
 
 from clothflat.env.config import DEFAULT_PHYSICS, ClothConfig
-from clothflat.env.coverage import mask_nc
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
 from clothflat.policies.pretrained import SafetensorsOnly
 from clothflat.policies.vcd.configuration_vcd import VCDConfig
@@ -176,7 +175,7 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
         if mask is None or "observation.images.depth" not in batch:
             raise ValueError("vcd plans on the visible point cloud: the observation needs observation.images.depth "
                              "and observation.images.mask")
-        self.stopped = c.stop_nc is not None and mask_nc(mask, c.stop_mask_scale) >= c.stop_nc
+        self.stopped = c.mask_reads_flat(mask)
         scene = self.scene(batch_images(batch, ("depth",))["depth"][0, 0, 0], mask)
         if self.stopped or len(scene.points) < 2:
             self.stopped = True

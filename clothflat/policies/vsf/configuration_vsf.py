@@ -7,13 +7,13 @@ from dataclasses import dataclass
 from lerobot.configs import PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from clothflat.policies.config_base import WindowPolicyConfig
+from clothflat.policies.config_base import MaskStopConfig
 from clothflat.policies.planet_clothpick.world_model import expand_keys
 
 
 @PreTrainedConfig.register_subclass("vsf")
 @dataclass
-class VSFConfig(WindowPolicyConfig):
+class VSFConfig(MaskStopConfig):
     """VisuoSpatial Foresight (Hoque et al., 2020): an action-conditioned video-prediction model in pixel
     space, planned through by the cross-entropy method with a coverage cost.
 
@@ -51,8 +51,6 @@ class VSFConfig(WindowPolicyConfig):
     elite_fraction: float = 0.1
     horizon: int = 1
     mask_pick: bool = True
-    stop_nc: float | None = 0.99
-    stop_mask_scale: float = 433.0
     seed: int = 0
 
     def __post_init__(self):
@@ -77,13 +75,12 @@ class VSFConfig(WindowPolicyConfig):
         self.check_fields(integers={"width": 1, "kernels": 1, "kernel_size": 1, "sequence_length": 2,
                                     "population": 2, "iterations": 1, "horizon": 1, "seed": 0},
                           positive=("action_sigma", "mask_weight", "optimizer_lr", "grad_clip_norm",
-                                    "stop_mask_scale", "elite_fraction"))
+                                    "elite_fraction"))
         if self.kernel_size % 2 == 0:
             raise ValueError(f"vsf kernel_size={self.kernel_size} must be odd (a kernel centred on its pixel)")
         if self.elite_fraction > 1:
             raise ValueError(f"vsf elite_fraction={self.elite_fraction} must be in (0, 1]")
-        if self.stop_nc is not None:
-            self.check_fields(fractions=("stop_nc",))
+        self.check_stop_rule()
 
     # what clothflat's training loop reads
     @property

@@ -8,7 +8,6 @@ import torch.nn.functional as F
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
-from clothflat.env.coverage import mask_nc
 from clothflat.planning import CEMConfig, cem_plan
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, no_op_action, observed_mask
 from clothflat.policies.planet_clothpick.world_model import CHANNELS, to_model_images
@@ -199,7 +198,7 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
         mask = observed_mask(batch)
         if mask is None:
             raise ValueError("vsf plans on the observed cloth mask: the observation has no observation.images.mask")
-        self.stopped = c.stop_nc is not None and mask_nc(mask, c.stop_mask_scale) >= c.stop_nc
+        self.stopped = c.mask_reads_flat(mask)
         if self.stopped:
             return no_op_action(mask, device)
         frame = self.frames(batch)[:, 0]
