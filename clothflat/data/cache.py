@@ -28,11 +28,12 @@ SCALARS = {"action": ("action", 4), "reward": ("next.reward", 1), "nc": ("observ
 
 class SequenceCache:
     """Arrays of every frame of a dataset (memory-mapped `.npy` files, or arrays in memory), with sequence
-    sampling inside episodes."""
+    sampling inside episodes; `digest` names the dataset content it was decoded from (None in memory)."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], image_keys: tuple[str, ...]):
+    def __init__(self, arrays: dict[str, np.ndarray], image_keys: tuple[str, ...], digest: str | None = None):
         self.image_keys = tuple(image_keys)
         self.arrays = arrays
+        self.digest = digest
         episode = np.asarray(self.arrays["episode_index"])
         starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
         self.episode_start = starts
@@ -44,7 +45,7 @@ class SequenceCache:
         folder = Path(folder)
         meta = read_json(folder / "cache.json")
         return cls({name: np.load(folder / f"{name}.npy", mmap_mode="r") for name in meta["arrays"]},
-                   meta["image_keys"])
+                   meta["image_keys"], meta.get("digest"))
 
     def __len__(self) -> int:
         return len(self.arrays["action"])

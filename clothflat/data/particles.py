@@ -27,9 +27,11 @@ from clothflat.jsonfiles import read_json, replacing, write_json
 NC_TOLERANCE = 1e-5  # a replayed frame's NC must match the stored one this closely
 
 
-def vertex_cache_path(root: str | Path) -> Path:
-    """Where the vertex cache of the dataset at `root` lives (one per dataset content)."""
-    return Path(root) / ".cache" / f"vertices-{dataset_digest(Path(root))[:16]}" / "vertices.npy"
+def vertex_cache_path(root: str | Path, digest: str | None = None) -> Path:
+    """Where the vertex cache of the dataset at `root` lives (one per dataset content: `digest`, the
+    sequence cache's, or hashed from the files when None)."""
+    digest = digest or dataset_digest(Path(root))[:16]
+    return Path(root) / ".cache" / f"vertices-{digest}" / "vertices.npy"
 
 
 def build_vertex_cache(root: str | Path, cache, episodes: np.ndarray, progress: bool = True) -> np.ndarray:
@@ -37,7 +39,7 @@ def build_vertex_cache(root: str | Path, cache, episodes: np.ndarray, progress: 
     `cache`, replayed for `episodes` (cache episode numbers; the frames of others are NaN); built once and
     memory-mapped after. A replay whose NC differs from the stored NC is refused, naming the episode."""
     root = Path(root)
-    path = vertex_cache_path(root)
+    path = vertex_cache_path(root, cache.digest)
     stamp = path.with_name("vertices.json")
     wanted = sorted(int(e) for e in episodes)
     if path.exists() and stamp.exists():

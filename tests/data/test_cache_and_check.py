@@ -14,6 +14,15 @@ from clothflat.data.hub import PublishError, push
 from clothflat.data.lerobot_io import UnreadableDataset, open_local_dataset
 
 
+def test_a_cache_names_the_content_it_was_decoded_from(dataset):
+    from clothflat.data.hub import dataset_digest
+    from clothflat.data.particles import vertex_cache_path
+
+    cache = build_cache(dataset, progress=False)
+    assert cache.digest == dataset_digest(dataset)[:16]  # so that the vertex cache needs no second hash
+    assert vertex_cache_path(dataset, cache.digest) == vertex_cache_path(dataset)
+
+
 def test_cache_matches_stock_lerobot_frames(dataset):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
