@@ -44,9 +44,9 @@ ship cpu-small rgb2mask-s0 "$data $siblings" "clothflat train --config_path=poli
 --time_budget_s=0" "$screen"
 ship cpu-paper paper-s0 "$data" "clothflat train --config_path=policies/paper-cpu.json --dataset.root=$data \
 --output_dir=$out/runs/paper-s0 --seed=0 --steps=$steps --time_budget_s=0"
-# label|policy|eval-bank states|held-out states (the first N of a bank, N/5 per tier: cpu-paper's full
-# search and the held-out bank at 50, as measured on 2026-12-24/25)
-rows=("cpu-small|pretrained:cpu-small|100|50" "cpu-paper|pretrained:cpu-paper|50|50" "oracle|oracle|100|50")
+# label|policy|eval-bank states|held-out states (the first N of a bank, N/5 per tier; the oracle's held-out
+# row was measured on 50)
+rows=("cpu-small|pretrained:cpu-small|100|100" "cpu-paper|pretrained:cpu-paper|100|100" "oracle|oracle|100|50")
 for bank in eval heldout; do
   states=eval; [ "$bank" = heldout ] && states="$heldout:eval"
   for spec in "${rows[@]}"; do

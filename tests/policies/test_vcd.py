@@ -92,6 +92,34 @@ def test_loss_falls_on_a_repeated_batch(dataset):
         policy({k: v for k, v in batch.items() if k != "observation.vertices"})
 
 
+def test_vcd_gi_trains_a_full_mesh_teacher_that_the_student_imitates(dataset):
+    cache = build_cache(dataset, progress=False)
+    cache.arrays["vertices"] = build_vertex_cache(dataset, cache, np.arange(cache.num_episodes), progress=False)
+    batch = cache_batch(cache, 4, 2, np.random.default_rng(2), ("depth", "mask"))
+    batch["action_is_pad"][:] = False
+    batch["observation.is_terminal"][:] = False
+    assert _policy().teacher is None and not any(k.startswith("teacher.") for k in _policy().state_dict())
+    policy = _policy(teacher_scale=1.0).train()
+    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    first = None
+    for _ in range(30):
+        loss, info = policy(batch)
+        first = first or info
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    assert info["teacher_loss"] < 0.5 * first["teacher_loss"] and info["imitation_loss"] < first["imitation_loss"]
+    # the imitation term moves the student only: the teacher's latents are its fixed targets
+    vertices = batch["observation.vertices"].float()
+    scene = policy.scene(batch["observation.images.depth"][0, 0, 0].float(), batch["observation.images.mask"][0, 0, 0] > 0.5)
+    matched = [torch.cdist(scene.points, vertices[0, 0]).argmin(dim=1)]
+    latent = torch.zeros(len(scene.points), 8, requires_grad=True)
+    policy.zero_grad(set_to_none=True)
+    terms = policy._imitation_terms(vertices[:1], latent, matched, batch["action"][:1, 0].float(), 16)
+    terms["imitation_loss"].backward()
+    assert latent.grad.abs().sum() > 0 and all(p.grad is None for p in policy.teacher.parameters())
+
+
 def test_plans_pick_on_the_cloth_within_bounds_and_stop(env):
     policy = _policy(stop_nc=None).eval()
     obs, _ = env.reset(seed=5)
@@ -130,7 +158,8 @@ def test_trains_and_evaluates(dataset, tmp_path):
 
 def test_bad_fields_are_named():
     for field, value in (("voxel", 0), ("edge_radius", -1.0), ("mesh_reach", -1), ("width", 0), ("blocks", 0),
-                         ("candidates", 0), ("stop_nc", 1.5), ("grasp_reach", float("nan")), ("coverage_radius", 0)):
+                         ("candidates", 0), ("stop_nc", 1.5), ("grasp_reach", float("nan")), ("coverage_radius", 0),
+                         ("teacher_scale", -1.0)):
         with pytest.raises(ValueError, match=field):
             VCDConfig(device="cpu", **{field: value})
     with pytest.raises(ValueError, match="--policy.candidates=0"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from lerobot.configs import PreTrainedConfig
@@ -26,6 +27,12 @@ class VCDConfig(MaskStopConfig):
     vertex. VCD predicts accelerations step by step over the picker's trajectory; here one model step is
     the whole action, which is what the planner needs and what one core can afford.
 
+    VCD-GI (graph imitation) with `teacher_scale` > 0: a teacher dynamics GNN of the same size trained beside
+    the student on the full mesh (the replayed vertices, their candidate edges flagged mesh or not by the
+    vertex grid itself), and the student's node latents pulled towards the teacher's at each point's nearest
+    vertex (the teacher's side detached), with this weight. Lin et al. train the teacher first; here both
+    learn at once, so one run makes both. Acting uses the student only.
+
     Acting (`acting_fields`): random shooting over `candidates` pick-and-places (the pick on a random
     visible point, the place uniform over the view) and doing nothing, scored by the xy area that discs of
     `coverage_radius` around the predicted points cover (points at the voxel spacing overlap, spread ones
@@ -42,6 +49,7 @@ class VCDConfig(MaskStopConfig):
     blocks: int = 4
     edge_blocks: int = 2
     displacement_scale: float = 10.0  # metres to the loss's unit (decimetres)
+    teacher_scale: float = 0.0  # > 0: VCD-GI, the weight of the student's imitation of the full-mesh teacher
     optimizer_lr: float = 1e-3
     grad_clip_norm: float = 10.0
     # Acting
@@ -62,7 +70,8 @@ class VCDConfig(MaskStopConfig):
         self.check_fields(integers={"mesh_reach": 0, "width": 1, "blocks": 1, "edge_blocks": 1, "candidates": 1,
                                     "seed": 0},
                           positive=("voxel", "edge_radius", "grasp_reach", "displacement_scale", "optimizer_lr",
-                                    "grad_clip_norm", "coverage_radius"))
+                                    "grad_clip_norm", "coverage_radius"),
+                          ranges={"teacher_scale": (0.0, math.inf)})
         self.check_stop_rule()
 
     # what clothflat's training loop reads

@@ -92,11 +92,16 @@ class GraphNet(nn.Module):
         self.edge_outputs = edge_outputs
         self.decoder = mlp(width, width, outputs, norm=False)
 
-    def forward(self, nodes: Tensor, edges: Tensor, edge_features: Tensor) -> Tensor:
+    def latents(self, nodes: Tensor, edges: Tensor, edge_features: Tensor) -> tuple[Tensor, Tensor]:
+        """The node (N, width) and edge (E, width) latents after the last block, before the decoder."""
         v, e = self.node_encoder(nodes), self.edge_encoder(edge_features)
         src, dst = edges
         for edge_block, node_block in zip(self.edge_blocks, self.node_blocks):
             e = e + edge_block(torch.cat([e, v[src], v[dst]], dim=1))
             incoming = torch.zeros_like(v).index_add_(0, dst, e)
             v = v + node_block(torch.cat([v, incoming], dim=1))
+        return v, e
+
+    def forward(self, nodes: Tensor, edges: Tensor, edge_features: Tensor) -> Tensor:
+        v, e = self.latents(nodes, edges, edge_features)
         return self.decoder(e if self.edge_outputs else v)

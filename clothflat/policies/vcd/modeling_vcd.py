@@ -53,6 +53,7 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
         self.config = c = config
         self.edge_net = GraphNet(1, 4, c.width, c.edge_blocks, 1, edge_outputs=True)
         self.dynamics = GraphNet(7, 5, c.width, c.blocks, 3)
+        self.teacher = GraphNet(7, 5, c.width, c.blocks, 3) if c.teacher_scale > 0 else None  # VCD-GI
         self.reset()
 
     @property
@@ -70,8 +71,12 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
 
     def scene(self, depth: Tensor, mask: Tensor) -> Scene:
         """The graph of one observation: depth (H, W) in metres, mask (H, W) bool."""
+        points = observed_points(depth.cpu(), mask.cpu(), self.half_extent, self.config.voxel).to(depth.device)
+        return self.graph(points)
+
+    def graph(self, points: Tensor) -> Scene:
+        """The candidate edges of points (P, 3) in metres (closer than `edge_radius`) and their features."""
         c = self.config
-        points = observed_points(depth.cpu(), mask.cpu(), self.half_extent, c.voxel).to(depth.device)
         edges = radius_edges(points, c.edge_radius)
         offset = points[edges[1]] - points[edges[0]]
         features = torch.cat([offset, offset.norm(dim=1, keepdim=True)], dim=1) * c.displacement_scale
@@ -95,16 +100,21 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
     def displacements(self, scenes: list[Scene], meshes: list[Tensor], actions: Tensor) -> list[Tensor]:
         """The predicted displacement (P_i, 3) in metres of each scene's points under its action (N, 4), the
         scenes batched into one graph."""
-        c = self.config
-        nodes, edges, features, sizes, offset = [], [], [], [], 0
+        _, out = self.run_dynamics(self.dynamics, scenes, meshes, actions)
+        return list(out.split([len(scene.points) for scene in scenes]))
+
+    def run_dynamics(self, net: GraphNet, scenes: list[Scene], meshes: list[Tensor],
+                     actions: Tensor) -> tuple[Tensor, Tensor]:
+        """A dynamics GNN (the student's or the teacher's) on the scenes batched into one graph: its node
+        latents (sum P_i, width) and the predicted displacements (sum P_i, 3) in metres."""
+        nodes, edges, features, offset = [], [], [], 0
         for scene, mesh, action in zip(scenes, meshes, actions):
             nodes.append(self.node_features(scene.points, action))
             edges.append(scene.edges + offset)
             features.append(torch.cat([scene.edge_features, mesh[:, None].to(scene.edge_features.dtype)], dim=1))
-            sizes.append(len(scene.points))
             offset += len(scene.points)
-        out = self.dynamics(torch.cat(nodes), torch.cat(edges, dim=1), torch.cat(features)) / c.displacement_scale
-        return list(out.split(sizes))
+        latent, _ = net.latents(torch.cat(nodes), torch.cat(edges, dim=1), torch.cat(features))
+        return latent, net.decoder(latent) / self.config.displacement_scale
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """The edge GNN's cross-entropy against the mesh labels plus the dynamics GNN's squared error (in
@@ -120,7 +130,7 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
         if "observation.is_terminal" in batch:
             valid &= ~batch["observation.is_terminal"][:, 0].bool()
         resolution = int(round(vertices.shape[2] ** 0.5))
-        scenes, labels, targets, actions = [], [], [], []
+        scenes, labels, targets, actions, matches, used = [], [], [], [], [], []
         for b in torch.nonzero(valid)[:, 0].tolist():
             scene = self.scene(images["depth"][b, 0, 0], images["mask"][b, 0, 0] > 0.5)
             if len(scene.points) < 2:
@@ -130,18 +140,43 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
             labels.append(mesh_labels(scene.edges, matched, resolution, c.mesh_reach))
             targets.append((vertices[b, 1] - vertices[b, 0])[matched])
             actions.append(batch["action"][b, 0].float())
+            matches.append(matched)
+            used.append(b)
+        losses = ("edge_loss", "dynamics_loss") + (("teacher_loss", "imitation_loss") if self.teacher else ())
         if not scenes:  # nothing to learn from in this batch: a zero loss that still reaches every parameter
             zero = 0.0 * sum(p.sum() for p in self.parameters())
-            return zero, {"edge_loss": 0.0, "dynamics_loss": 0.0, "edge_accuracy": 0.0, "transitions": 0.0}
+            return zero, {**dict.fromkeys(losses, 0.0), "edge_accuracy": 0.0, "transitions": 0.0}
         logits = torch.cat([self.mesh_logits(s) for s in scenes])
         label = torch.cat(labels).float()
         edge_loss = F.binary_cross_entropy_with_logits(logits, label) if len(label) else logits.sum() * 0.0
-        predicted = torch.cat(self.displacements(scenes, labels, torch.stack(actions)))
-        dynamics_loss = F.mse_loss(predicted * c.displacement_scale, torch.cat(targets) * c.displacement_scale)
+        action = torch.stack(actions)
+        latent, predicted = self.run_dynamics(self.dynamics, scenes, labels, action)
+        terms = {"edge_loss": edge_loss, "dynamics_loss": self._displacement_loss(predicted, targets)}
+        if self.teacher is not None:
+            terms.update(self._imitation_terms(vertices[used], latent, matches, action, resolution))
+        loss = sum(c.teacher_scale * v if k == "imitation_loss" else v for k, v in terms.items())
         accuracy = float(((logits > 0) == label.bool()).float().mean()) if len(label) else 0.0
-        return edge_loss + dynamics_loss, {"edge_loss": float(edge_loss.detach()),
-                                           "dynamics_loss": float(dynamics_loss.detach()), "edge_accuracy": accuracy,
-                                           "transitions": len(scenes) / len(valid)}
+        return loss, {**{k: float(v.detach()) for k, v in terms.items()}, "edge_accuracy": accuracy,
+                      "transitions": len(scenes) / len(valid)}
+
+    def _displacement_loss(self, predicted: Tensor, targets: list[Tensor]) -> Tensor:
+        """The squared error in decimetres of predicted displacements (sum P_i, 3) against the targets."""
+        scale = self.config.displacement_scale
+        return F.mse_loss(predicted * scale, torch.cat(targets) * scale)
+
+    def _imitation_terms(self, vertices: Tensor, latent: Tensor, matches: list[Tensor], action: Tensor,
+                         resolution: int) -> dict[str, Tensor]:
+        """VCD-GI: the teacher's displacement loss on the full mesh (vertices (N, 2, V, 3) before and after,
+        edges flagged mesh by the vertex grid) and the student's node latents' squared distance to the
+        teacher's (detached) at each point's nearest vertex."""
+        ids = torch.arange(vertices.shape[2], device=vertices.device)
+        meshes = [self.graph(v[0]) for v in vertices]
+        flags = [mesh_labels(scene.edges, ids, resolution, self.config.mesh_reach) for scene in meshes]
+        teacher_latent, teacher_predicted = self.run_dynamics(self.teacher, meshes, flags, action)
+        teacher_loss = self._displacement_loss(teacher_predicted, [v[1] - v[0] for v in vertices])
+        per_scene = teacher_latent.detach().split([len(scene.points) for scene in meshes])
+        imitated = torch.cat([teacher[matched] for teacher, matched in zip(per_scene, matches)])
+        return {"teacher_loss": teacher_loss, "imitation_loss": F.mse_loss(latent, imitated)}
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
