@@ -69,16 +69,19 @@ def _first_step_stops(policy, env, bank, indices) -> list[bool]:
 
 
 @pytest.mark.parametrize("name, physics", [("cpu-small", "v3")])
-def test_shipped_model_leaves_flat_cloth_alone_and_works_a_crumpled_one(name, physics):
+def test_shipped_model_leaves_flat_cloth_alone_and_works_nearly_flat_and_crumpled_cloth(name, physics):
     """On the task and bank each model was trained and measured on."""
     policy = PlaNetClothPickPolicy.from_pretrained(resolve_pretrained(f"pretrained:{name}")).eval()
     bank, env = load_states("eval", physics), ClothFlattenEnv(ClothConfig.for_physics(physics))
-    nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.99))
+    flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.97))
+    nearly_flat = np.flatnonzero((bank.tier == 0) & (bank.initial_nc >= 0.92) & (bank.initial_nc < 0.945))
     crumpled = np.flatnonzero(bank.tier == 4)[:4]
-    assert len(nearly_flat) == 9  # in v2's eval bank, which v3 plays
-    # the hard flat cases (NC in [0.92, 0.99)): with the head's prediction alone (clothflat 0.3.1) it acted
-    # on 7 of these 9; reading the mask too (stop_mask_scale, 0.3.2) it leaves every one alone
-    assert all(_first_step_stops(policy, env, bank, nearly_flat))
+    assert len(flat) >= 2 and len(nearly_flat) == 4  # in v2's eval bank, which v3 plays
+    # stop_nc 0.95 (since the 8,280-update model's second shipping): cloth at NC >= 0.97 is left alone and cloth
+    # at 0.92-0.945 is worked on (stopping at 0.9, every state in [0.92, 0.99) was left alone)
+    assert policy.config.stop_nc == 0.95
+    assert all(_first_step_stops(policy, env, bank, flat))
+    assert not any(_first_step_stops(policy, env, bank, nearly_flat))
     assert not any(_first_step_stops(policy, env, bank, crumpled))
     env.close()
 
@@ -112,7 +115,7 @@ def test_each_card_states_the_acting_settings_its_config_acts_with(name):
 def test_the_shipped_model_plans_with_the_view_screen_and_its_card_says_how_to_undo_it():
     acting = acting_settings(PlaNetClothPickConfig.from_pretrained(resolve_pretrained("pretrained:cpu-small")))
     assert (acting["views"], acting["view_screen"], acting["population"]) == (8, 50, 250)
-    assert "`--planner view_screen=0 population=500` acts as the presets do" in (SHIPPED_DIR / "cpu-small" / "README.md").read_text()
+    assert "`--planner view_screen=0 population=500 stop_nc=0.9` acts as the presets do" in (SHIPPED_DIR / "cpu-small" / "README.md").read_text()
 
 
 @pytest.mark.parametrize("name, physics", [("cpu-small", "v3")])
