@@ -32,7 +32,8 @@ def test_the_variant_presets_differ_only_in_inputs_and_outputs():
         assert _without_io(preset) == _without_io(best)
     shipped = json.loads((POLICIES.parent / "clothflat" / "pretrained" / "cpu-small" / "config.json").read_text())
     # the shipped model is the preset's recipe and acting, with the view screen since 0.9.0 (the variants plan without)
-    assert {k: shipped[k] for k in best["policy"]} == {**best["policy"], "population": 250}
+    # and, since the 8,280-update model's second shipping, the stop rule at 0.95 (chosen held-out, not a variant's)
+    assert {k: shipped[k] for k in best["policy"]} == {**best["policy"], "population": 250, "stop_nc": 0.95}
     assert (shipped["view_screen"], best["policy"].get("view_screen", 0)) == (50, 0)
 
 
