@@ -72,16 +72,17 @@ cache_datasets "$data"
 [ -f "$heldout" ] || clothflat states build --task v3 --seed 2027 --count 500 --eval-count 100 --workers 2 \
   --out "$heldout"
 mkdir -p "$out/runs"
+stock() { [[ "$1" == tdmpc || "$1" == bc-act ]]; }  # trained by stock lerobot-train: no clock budget, no resume here
 train() {  # name: trains run NAME into $out/runs/NAME-s$seed (an interrupted run resumes from its last checkpoint)
   local dir="$out/runs/$1-s$seed"
   [ -d "$dir/checkpoints/$(printf %06d "$steps")" ] && return 0
   if [ -e "$dir/checkpoints/last" ]; then
-    case "$1" in tdmpc|bc-act) echo "$dir stopped before $steps updates: resume it with lerobot-train" >&2; return 0 ;; esac
+    stock "$1" && { echo "$dir stopped before $steps updates: resume it with lerobot-train" >&2; return 0; }
     clothflat train --output_dir="$dir" --resume=true >> "$dir.train.log" 2>&1 || echo "training $1 failed: see $dir.train.log"
     return 0
   fi
   read -ra spec <<< "${run[$1]}"
-  case "$1" in tdmpc|bc-act) ;; *) spec+=(--time_budget_s=0) ;; esac  # stock lerobot-train has no clock budget
+  stock "$1" || spec+=(--time_budget_s=0)
   clothflat train --config_path="policies/${spec[0]}.json" "${spec[@]:1}" --dataset.root="$data" \
     --output_dir="$dir" --seed="$seed" --steps="$steps" > "$dir.train.log" 2>&1 \
     || echo "training $1 failed: see $dir.train.log"

@@ -15,7 +15,7 @@ from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.data.particles import build_vertex_cache
 from clothflat.planning import on_mask
 from clothflat.policies import VCDConfig, VCDPolicy
-from clothflat.policies.vcd.graph import covered_area, mesh_labels, observed_points, radius_edges
+from clothflat.policies.vcd.graph import covered_area, mesh_labels, nearest_vertices, observed_points, radius_edges
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
 from clothflat.viewer.views import view_particles
@@ -71,21 +71,33 @@ def test_vertices_replay_with_the_stored_nc_and_a_disagreeing_dataset_is_refused
     assert not list(copy.glob(".cache/vertices-*/vertices.npy"))  # nothing half-made is left to be read
 
 
-def test_loss_falls_on_a_repeated_batch(dataset):
+def _vertex_batch(dataset, size: int, seed: int) -> dict:
+    """`size` windows of 2 frames of `dataset` with their replayed vertices, none padded or terminal."""
     cache = build_cache(dataset, progress=False)
     cache.arrays["vertices"] = build_vertex_cache(dataset, cache, np.arange(cache.num_episodes), progress=False)
-    batch = cache_batch(cache, 6, 2, np.random.default_rng(1), ("depth", "mask"))
+    batch = cache_batch(cache, size, 2, np.random.default_rng(seed), ("depth", "mask"))
     batch["action_is_pad"][:] = False
     batch["observation.is_terminal"][:] = False
-    policy = _policy().train()
+    return batch
+
+
+def _fit(policy, batch: dict, updates: int) -> tuple[dict, dict]:
+    """The first and last logged figures of `updates` Adam steps of `policy` on one repeated batch."""
     optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
     first = None
-    for _ in range(40):  # the two nets share no weight: each loss trains its own
+    for _ in range(updates):
         loss, info = policy(batch)
         first = first or info
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
+    return first, info
+
+
+def test_loss_falls_on_a_repeated_batch(dataset):
+    batch = _vertex_batch(dataset, 6, seed=1)
+    policy = _policy().train()
+    first, info = _fit(policy, batch, 40)  # the two nets share no weight: each loss trains its own
     assert info["dynamics_loss"] < 0.5 * first["dynamics_loss"] and info["edge_loss"] < first["edge_loss"] - 0.05
     assert info["transitions"] == 1.0 and info["edge_accuracy"] > 0.7, (first, info)
     with pytest.raises(ValueError, match="observation.vertices"):
@@ -93,26 +105,15 @@ def test_loss_falls_on_a_repeated_batch(dataset):
 
 
 def test_vcd_gi_trains_a_full_mesh_teacher_that_the_student_imitates(dataset):
-    cache = build_cache(dataset, progress=False)
-    cache.arrays["vertices"] = build_vertex_cache(dataset, cache, np.arange(cache.num_episodes), progress=False)
-    batch = cache_batch(cache, 4, 2, np.random.default_rng(2), ("depth", "mask"))
-    batch["action_is_pad"][:] = False
-    batch["observation.is_terminal"][:] = False
+    batch = _vertex_batch(dataset, 4, seed=2)
     assert _policy().teacher is None and not any(k.startswith("teacher.") for k in _policy().state_dict())
     policy = _policy(teacher_scale=1.0).train()
-    optimiser = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    first = None
-    for _ in range(30):
-        loss, info = policy(batch)
-        first = first or info
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
+    first, info = _fit(policy, batch, 30)
     assert info["teacher_loss"] < 0.5 * first["teacher_loss"] and info["imitation_loss"] < first["imitation_loss"]
     # the imitation term moves the student only: the teacher's latents are its fixed targets
     vertices = batch["observation.vertices"].float()
     scene = policy.scene(batch["observation.images.depth"][0, 0, 0].float(), batch["observation.images.mask"][0, 0, 0] > 0.5)
-    matched = [torch.cdist(scene.points, vertices[0, 0]).argmin(dim=1)]
+    matched = [nearest_vertices(scene.points, vertices[0, 0])]
     latent = torch.zeros(len(scene.points), 8, requires_grad=True)
     policy.zero_grad(set_to_none=True)
     terms = policy._imitation_terms(vertices[:1], latent, matched, batch["action"][:1, 0].float(), 16)

@@ -142,7 +142,7 @@ class VCDPolicy(SafetensorsOnly, PreTrainedPolicy):
             actions.append(batch["action"][b, 0].float())
             matches.append(matched)
             used.append(b)
-        losses = ("edge_loss", "dynamics_loss") + (("teacher_loss", "imitation_loss") if self.teacher else ())
+        losses = ("edge_loss", "dynamics_loss") + (("teacher_loss", "imitation_loss") if self.teacher is not None else ())
         if not scenes:  # nothing to learn from in this batch: a zero loss that still reaches every parameter
             zero = 0.0 * sum(p.sum() for p in self.parameters())
             return zero, {**dict.fromkeys(losses, 0.0), "edge_accuracy": 0.0, "transitions": 0.0}
