@@ -8,13 +8,13 @@
 # (beside the shipped models' rows of docs/task-v3-results) by `clothflat report`, paired against cpu-small.
 #   ROWS="IQL IQL-nomask" experiments/baselines_v3.sh
 # Environment: ROWS (default all; a row trains the run it needs), PLAN=1 (print the plan and stop), STEPS, SEED (a second seed's labels get
-# -s<SEED>), EPISODES (100), DATA, OUT (outputs/bv3), RESULTS (docs/baselines-results). Two jobs at a time, one
-# core each; a stage is skipped when its output exists, so a later session continues where one stopped.
+# -s<SEED>), EPISODES (100), DATA, OUT (outputs/bv3), RESULTS (docs/baselines-results), JOBS (2: jobs at a time,
+# one core each); a stage is skipped when its output exists, so a later session continues where one stopped.
 # The fair protocol (docs/baselines.md): the -fair runs store a stop as a terminal; rows without -nomask move
 # the actor's pick onto the observed cloth (mask_pick); -paper rows are the set-up of the authors' code
 # (every target bootstraps, no projection); -CMP rows plan with ClothMaskPick-MPC on the baseline's latents.
 set -euo pipefail
-steps="${STEPS:-8280}"; seed="${SEED:-0}"; episodes="${EPISODES:-100}"
+steps="${STEPS:-8280}"; seed="${SEED:-0}"; episodes="${EPISODES:-100}"; max_jobs="${JOBS:-2}"
 data="${DATA:-datasets/generated/screen-v3}"; out="${OUT:-outputs/bv3}"; results="${RESULTS:-docs/baselines-results}"
 heldout=outputs/v3/heldout-v3.npz
 suffix=""; [ "$seed" = 0 ] || suffix="-s$seed"
@@ -88,7 +88,7 @@ train() {  # name: trains run NAME into $out/runs/NAME-s$seed (an interrupted ru
     || echo "training $1 failed: see $dir.train.log"
 }
 for name in "${needed[@]}"; do
-  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+  while [ "$(jobs -rp | wc -l)" -ge "$max_jobs" ]; do wait -n; done
   train "$name" &
 done
 wait
@@ -110,7 +110,7 @@ for bank in eval heldout; do
   for spec in "${rows[@]}"; do
     IFS='|' read -r label policy overrides <<< "$spec"
     selected "$label" || continue
-    while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n; done
+    while [ "$(jobs -rp | wc -l)" -ge "$max_jobs" ]; do wait -n; done
     evaluate "$bank" "$label" "$policy" "$overrides" &
   done
 done

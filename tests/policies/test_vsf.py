@@ -14,6 +14,7 @@ from clothflat.data.cache import build_cache, cache_batch
 from clothflat.data.lerobot_io import observation_to_lerobot
 from clothflat.planning import on_mask
 from clothflat.policies import VSFConfig, VSFPolicy
+from clothflat.policies.planet_clothpick.modeling_planet_clothpick import no_op_action, observed_mask
 from clothflat.policies.vsf.modeling_vsf import apply_kernels
 from clothflat.training.flags import parse_train_flags
 from clothflat.training.train import train
@@ -86,6 +87,23 @@ def test_plans_on_the_mask_within_bounds_and_stops_on_a_flat_mask(env):
     assert policy.stopped and not on_mask(action[None, :2], mask).item()
     with pytest.raises(ValueError, match="observation.images.mask"):
         policy.select_action({k: v for k, v in observation_to_lerobot(obs).items() if "mask" not in k})
+
+
+def test_a_plan_is_carried_out_only_when_it_is_predicted_to_cover_more_than_doing_nothing(env, monkeypatch):
+    policy = _policy(stop_nc=None).eval()
+    obs, _ = env.reset(seed=5)
+    batch = observation_to_lerobot(obs)
+    no_op = no_op_action(observed_mask(batch), "cpu")
+    for gain in (0.05, 0.0, -0.05):  # every move is predicted to cover `gain` of NC more than doing nothing
+        monkeypatch.setattr(policy, "coverage_scorer", lambda frame, gain=gain: lambda actions: torch.where(
+            (actions[:, 0] == no_op).all(-1), 100.0, 100.0 + gain * policy.config.stop_mask_scale))
+        policy.reset()
+        action = policy.select_action(batch)
+        assert policy.predicted_gain == pytest.approx(gain, abs=1e-6) and policy.stopped == (gain < 0), gain
+        assert torch.equal(action, no_op) == (gain < 0) and bool(action.abs().max() <= 1)
+    policy.config.stop_nc = 0.0  # the mask's stop rule: no plan made, no gain predicted
+    policy.select_action(batch)
+    assert policy.stopped and policy.predicted_gain is None
 
 
 def test_trains_and_evaluates(dataset, tmp_path):

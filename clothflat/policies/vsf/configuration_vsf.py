@@ -32,7 +32,9 @@ class VSFConfig(MaskStopConfig):
     `elite_fraction`; picks restricted to the observed cloth mask when `mask_pick`) maximising the pixels the
     predicted mask after the last calls cloth (above 0.5); it stops (a no-op off the cloth, `policy.stopped`) when the observed mask
     reads an NC of at least `stop_nc` (pixels over `stop_mask_scale`), or when the model predicts that
-    doing nothing covers more than the plan's first action (doing nothing is a candidate, as in VCD).
+    doing nothing covers more than the plan's first action (doing nothing is a candidate, as in VCD). The
+    last plan's predicted NC gain over doing nothing (predicted cloth pixels over `stop_mask_scale`) is
+    `policy.predicted_gain` (experiments/gain_margin.py).
     """
 
     inputs: str = "rgbd+mask"

@@ -123,6 +123,7 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
     def reset(self):
         """Restart the planner's random stream (same seed, same actions)."""
         self.stopped = False  # whether the last select_action was a stop
+        self.predicted_gain = None  # the last plan's predicted NC gain over doing nothing (None: no plan made)
         self._planner_rng = torch.Generator().manual_seed(self.config.seed)
 
     def frames(self, batch: dict[str, Tensor]) -> Tensor:
@@ -198,7 +199,7 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
         mask = observed_mask(batch)
         if mask is None:
             raise ValueError("vsf plans on the observed cloth mask: the observation has no observation.images.mask")
-        self.stopped = c.mask_reads_flat(mask)
+        self.stopped, self.predicted_gain = c.mask_reads_flat(mask), None
         if self.stopped:
             return no_op_action(mask, device)
         frame = self.frames(batch)[:, 0]
@@ -206,5 +207,7 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
         cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, mask_pick=c.mask_pick, stop_std=0)
         plan = cem_plan(score, cem, mask, self._planner_rng, device)
         no_op = no_op_action(mask, device)
-        self.stopped = bool(score(torch.stack([plan[:1], no_op])).argmax() == 1)  # doing nothing is predicted best
+        moved, still = score(torch.stack([plan[:1], no_op])).tolist()
+        self.predicted_gain = (moved - still) / c.stop_mask_scale
+        self.stopped = self.predicted_gain < 0  # doing nothing is predicted to cover more
         return no_op if self.stopped else plan[:1].float()
