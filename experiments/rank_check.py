@@ -15,6 +15,7 @@ members' scores and heads.
     python experiments/rank_check.py outputs/cpu-small-nc/checkpoints/last outputs/cpu-small-reward/checkpoints/last
     python experiments/rank_check.py A B A+B --ensemble min
     python experiments/rank_check.py pretrained:cpu-small --planner views=4   # the view ensemble's ranking
+    python experiments/rank_check.py outputs/v3-8280/runs/vsf-s0 --tiers 1 2 3 4   # VSF (its score is its head)
 """
 
 from __future__ import annotations
@@ -59,8 +60,14 @@ def simulate(env: ClothFlattenEnv, state: dict, candidates: np.ndarray) -> tuple
 @torch.no_grad()
 def predict(policy, obs: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The planner's score, the head's first output (next NC or reward) and the planner's objective under
-    `planner_objective=gain` (NaN without an NC head) for each candidate."""
+    `planner_objective=gain` (NaN without an NC head) for each candidate. VSF's score, the cloth pixels of
+    its predicted mask, stands for its head too."""
     policy.reset()
+    if hasattr(policy, "coverage_scorer"):
+        batch = {k: v[:1] for k, v in observation_to_lerobot(obs).items() if isinstance(v, torch.Tensor)}
+        actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
+        score = policy.coverage_scorer(policy.frames(batch)[:, 0])(actions)
+        return score.numpy(), score.numpy(), np.full(len(score), np.nan)
     encoded = policy.encode_observation(observation_to_lerobot(obs), policy.config.views)
     state = policy.posterior(encoded)
     actions = torch.as_tensor(candidates, dtype=torch.float32)[:, None]
