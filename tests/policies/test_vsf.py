@@ -101,9 +101,35 @@ def test_a_plan_is_carried_out_only_when_it_is_predicted_to_cover_more_than_doin
         action = policy.select_action(batch)
         assert policy.predicted_gain == pytest.approx(gain, abs=1e-6) and policy.stopped == (gain < 0), gain
         assert torch.equal(action, no_op) == (gain < 0) and bool(action.abs().max() <= 1)
+    policy.config.no_op_candidate = False  # doing nothing is no candidate: the plan is carried out
+    policy.reset()
+    action = policy.select_action(batch)
+    assert not policy.stopped and policy.predicted_gain == pytest.approx(-0.05, abs=1e-6)
+    assert not torch.equal(action, no_op)
     policy.config.stop_nc = 0.0  # the mask's stop rule: no plan made, no gain predicted
     policy.select_action(batch)
     assert policy.stopped and policy.predicted_gain is None
+
+
+def test_random_shooting_returns_the_best_sample(env, monkeypatch):
+    policy = _policy(stop_nc=None, no_op_candidate=False, iterations=1, population=512, planner_returns="best")
+    obs, _ = env.reset(seed=5)
+    seen = []
+
+    def scorer(frame):  # scores each sample by its place's x; records what it was shown
+        def score(actions):
+            seen.append(actions.clone())
+            return actions[:, 0, 2] * 100
+        return score
+
+    monkeypatch.setattr(policy, "coverage_scorer", scorer)
+    action = policy.eval().select_action(observation_to_lerobot(obs))[0]
+    samples = seen[0][:, 0]
+    assert len(samples) > 1 and torch.equal(action, samples[samples[:, 2].argmax()])
+    policy.config.planner_returns = "mean"  # the elites' mean is no sample
+    seen.clear()
+    policy.reset()
+    assert not (policy.select_action(observation_to_lerobot(obs)) == seen[0][:, 0]).all(1).any()
 
 
 def test_trains_and_evaluates(dataset, tmp_path):
@@ -124,7 +150,8 @@ def test_trains_and_evaluates(dataset, tmp_path):
 def test_bad_fields_are_named():
     for field, value in (("width", 0), ("kernels", 0), ("kernel_size", 4), ("inputs", "rgbd"), ("inputs", "ir"),
                          ("sequence_length", 1), ("population", 1), ("elite_fraction", 1.5), ("stop_nc", 1.5),
-                         ("mask_pick", "yes"), ("mask_weight", float("nan"))):
+                         ("mask_pick", "yes"), ("mask_weight", float("nan")), ("no_op_candidate", 1),
+                         ("planner_returns", "max")):
         with pytest.raises(ValueError, match=field):
             VSFConfig(device="cpu", **{field: value})
     with pytest.raises(ValueError, match="--policy.kernels=0"):

@@ -29,12 +29,13 @@ class VSFConfig(MaskStopConfig):
     previous prediction (the first from the data), `mask_weight` on the mask channel.
 
     Acting (`acting_fields`): CEM over `horizon` pick-and-places (`population`, `iterations`,
-    `elite_fraction`; picks restricted to the observed cloth mask when `mask_pick`) maximising the pixels the
-    predicted mask after the last calls cloth (above 0.5); it stops (a no-op off the cloth, `policy.stopped`) when the observed mask
-    reads an NC of at least `stop_nc` (pixels over `stop_mask_scale`), or when the model predicts that
-    doing nothing covers more than the plan's first action (doing nothing is a candidate, as in VCD). The
-    last plan's predicted NC gain over doing nothing (predicted cloth pixels over `stop_mask_scale`) is
-    `policy.predicted_gain` (experiments/gain_margin.py).
+    `elite_fraction`; picks restricted to the observed cloth mask when `mask_pick`; the elites' mean or, with
+    `planner_returns="best"`, the best sample seen) maximising the pixels the predicted mask after the last
+    calls cloth (above 0.5); it stops (a no-op off the cloth, `policy.stopped`) when the observed mask reads an
+    NC of at least `stop_nc` (pixels over `stop_mask_scale`), or, with `no_op_candidate`, when the model
+    predicts that doing nothing covers more than the plan's first action (doing nothing is a candidate, as in
+    VCD; VSF itself has no stop). The last plan's predicted NC gain over doing nothing (predicted cloth pixels
+    over `stop_mask_scale`) is `policy.predicted_gain` (experiments/gain_margin.py).
     """
 
     inputs: str = "rgbd+mask"
@@ -53,6 +54,8 @@ class VSFConfig(MaskStopConfig):
     elite_fraction: float = 0.1
     horizon: int = 1
     mask_pick: bool = True
+    planner_returns: str = "mean"
+    no_op_candidate: bool = True
     seed: int = 0
 
     def __post_init__(self):
@@ -61,7 +64,8 @@ class VSFConfig(MaskStopConfig):
 
     def acting_fields(self) -> tuple[str, ...]:
         """The planner's settings and the stop rule."""
-        return ("population", "iterations", "elite_fraction", "horizon", "mask_pick", "stop_nc", "stop_mask_scale")
+        return ("population", "iterations", "elite_fraction", "horizon", "mask_pick", "planner_returns",
+                "no_op_candidate", "stop_nc", "stop_mask_scale")
 
     def check(self) -> None:
         """Refuse bad field values, naming the field and the value (also after acting overrides)."""
@@ -71,13 +75,16 @@ class VSFConfig(MaskStopConfig):
             raise ValueError(f"vsf inputs={self.inputs!r}: {err}") from None
         if "mask" not in keys:
             raise ValueError(f"vsf inputs={self.inputs!r}: the coverage cost reads the predicted mask; add +mask")
-        for name in ("action_maps", "mask_pick"):
+        for name in ("action_maps", "mask_pick", "no_op_candidate"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"vsf {name}={getattr(self, name)!r} must be true or false")
         self.check_fields(integers={"width": 1, "kernels": 1, "kernel_size": 1, "sequence_length": 2,
                                     "population": 2, "iterations": 1, "horizon": 1, "seed": 0},
                           positive=("action_sigma", "mask_weight", "optimizer_lr", "grad_clip_norm",
                                     "elite_fraction"))
+        if self.planner_returns not in ("mean", "best"):
+            raise ValueError(f"vsf planner_returns={self.planner_returns!r} must be 'mean' (the elites' mean) or "
+                             "'best' (the best sample seen; with iterations=1, random shooting)")
         if self.kernel_size % 2 == 0:
             raise ValueError(f"vsf kernel_size={self.kernel_size} must be odd (a kernel centred on its pixel)")
         if self.elite_fraction > 1:

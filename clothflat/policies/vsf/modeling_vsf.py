@@ -191,8 +191,8 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The first pick-and-place (1, 4) of the CEM plan for the current observation (batch row 0), or a
-        no-op (`stopped`) when the observed mask is flat enough or doing nothing is predicted to cover more
-        than the plan's first action."""
+        no-op (`stopped`) when the observed mask is flat enough or (`no_op_candidate`) doing nothing is
+        predicted to cover more than the plan's first action."""
         c = self.config
         device = next(self.parameters()).device
         batch = {k: v[:1].to(device) for k, v in batch.items() if isinstance(v, Tensor)}
@@ -204,10 +204,11 @@ class VSFPolicy(SafetensorsOnly, PreTrainedPolicy):
             return no_op_action(mask, device)
         frame = self.frames(batch)[:, 0]
         score = self.coverage_scorer(frame)
-        cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, mask_pick=c.mask_pick, stop_std=0)
+        cem = CEMConfig(c.population, c.iterations, c.elite_fraction, c.horizon, mask_pick=c.mask_pick, stop_std=0,
+                        returns=c.planner_returns)
         plan = cem_plan(score, cem, mask, self._planner_rng, device)
         no_op = no_op_action(mask, device)
         moved, still = score(torch.stack([plan[:1], no_op])).tolist()
         self.predicted_gain = (moved - still) / c.stop_mask_scale
-        self.stopped = self.predicted_gain < 0  # doing nothing is predicted to cover more
+        self.stopped = c.no_op_candidate and self.predicted_gain < 0  # doing nothing is predicted to cover more
         return no_op if self.stopped else plan[:1].float()
