@@ -12,7 +12,8 @@
 # one core each); a stage is skipped when its output exists, so a later session continues where one stopped.
 # The fair protocol (docs/baselines.md): the -fair runs store a stop as a terminal; rows without -nomask move
 # the actor's pick onto the observed cloth (mask_pick); -paper rows are the set-up of the authors' code
-# (every target bootstraps, no projection); -CMP rows plan with ClothMaskPick-MPC on the baseline's latents.
+# (every target bootstraps, no projection); -CMP rows plan with ClothMaskPick-MPC on the baseline's latents;
+# -critic rows act by the critics' best of the actor's action and 64 on-cloth candidates.
 set -euo pipefail
 steps="${STEPS:-8280}"; seed="${SEED:-0}"; episodes="${EPISODES:-100}"; max_jobs="${JOBS:-2}"
 data="${DATA:-datasets/generated/screen-v3}"; out="${OUT:-outputs/bv3}"; results="${RESULTS:-docs/baselines-results}"
@@ -34,7 +35,7 @@ declare -A run=(
 )
 # label|policy (a run, or a scripted policy's name)|acting overrides
 rows=(
-  "IQL|iql|" "IQL-nomask|iql|mask_pick=false"
+  "IQL|iql|" "IQL-nomask|iql|mask_pick=false" "IQL-critic|iql|critic_candidates=64"
   "CURL-SAC|curl-fair|" "CURL-SAC-nomask|curl-fair|mask_pick=false" "CURL-SAC-paper|curl-paper|"
   "DrQ-SAC|drq-fair|" "DrQ-SAC-nomask|drq-fair|mask_pick=false" "DrQ-SAC-paper|drq-paper|"
   "SLAC|slac-fair|" "SLAC-nomask|slac-fair|mask_pick=false" "SLAC-CMP|slac-fair|controller=cem"

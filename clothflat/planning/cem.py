@@ -77,6 +77,15 @@ def onto_mask(action: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     return (action + torch.cat([shift, shift], dim=1)).clamp(-1, 1)
 
 
+def mask_candidates(mask: torch.Tensor, count: int, drag: float, generator: torch.Generator) -> torch.Tensor:
+    """`count` pick-and-places (N, 4) picked uniformly on the pixel centres of `mask` (H, W) bool, each
+    dragged by a uniform offset in [-`drag`, `drag`] per axis, the place clipped to the view."""
+    cells = pixel_centres(mask)
+    picks = cells[torch.randint(len(cells), (count,), generator=generator)]
+    drags = (torch.rand(count, 2, generator=generator) * 2 - 1) * drag
+    return torch.cat([picks, (picks + drags).clamp(-1, 1)], dim=1)
+
+
 def cem_plan(score: Callable[[torch.Tensor], torch.Tensor], config: CEMConfig, mask: torch.Tensor | None = None,
              generator: torch.Generator | None = None, device: torch.device | str = "cpu",
              trace: list | None = None,

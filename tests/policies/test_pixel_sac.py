@@ -125,9 +125,35 @@ def test_picks_are_projected_onto_the_mask_with_the_drag_kept(env):
     assert on_mask(picked[:, :2], torch.from_numpy(obs["mask"])).item() and bool(picked.abs().max() <= 1)
 
 
+def test_the_critic_chooses_the_best_of_the_actor_and_on_cloth_candidates(env, monkeypatch):
+    policy = _policy(mask_pick=True, critic_candidates=16, critic_drag=0.3).eval()
+    obs, _ = env.reset(seed=4)
+    batch = observation_to_lerobot(obs)
+    mask = torch.from_numpy(obs["mask"])
+    seen = []
+
+    def q(features, action):  # Q = the place's x: the critic wants the cloth dragged right
+        seen.append(action.clone())
+        return action[:, 2:3], action[:, 2:3] + 1.0
+
+    monkeypatch.setattr(policy.critic, "q", q)
+    policy.reset()
+    chosen = policy.select_action(batch)
+    shown = seen[-1]
+    assert len(shown) == 17 and torch.equal(chosen[0], shown[shown[:, 2].argmax()])
+    drags = shown[1:, 2:] - shown[1:, :2]
+    assert bool(on_mask(shown[:, :2], mask).all()) and bool(shown.abs().max() <= 1)
+    assert bool(drags.abs().max() <= 0.3 + 1e-6)
+    policy.reset()
+    assert torch.equal(policy.select_action(batch), chosen)  # the same stream after a reset
+    policy.config.critic_candidates = 0
+    assert torch.equal(policy.select_action(batch), shown[:1])  # the actor's own (projected) action
+
+
 def test_bad_sac_fields_are_named():
     for field, value in (("variant", "ppo"), ("discount", 1.5), ("hidden", 0), ("temperature_lr", float("nan")),
-                         ("expectile", 1.5), ("iql_beta", 0), ("terminal_at_stop", "yes"), ("mask_pick", 1)):
+                         ("expectile", 1.5), ("iql_beta", 0), ("terminal_at_stop", "yes"), ("mask_pick", 1),
+                         ("critic_candidates", -1), ("critic_drag", 3.0)):
         with pytest.raises(ValueError, match=field):
             PixelSACConfig(device="cpu", **{field: value})
 

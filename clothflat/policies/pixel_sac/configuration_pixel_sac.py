@@ -31,7 +31,9 @@ class PixelSACConfig(WindowPolicyConfig):
     the policy leaving the cloth alone) ends its episode: its target is its reward alone (the fair
     protocol, docs/baselines.md), while without it every target bootstraps, as in the authors' code.
     Acting: the actor's mode, its pick moved to the nearest pixel of the observed cloth mask with
-    `mask_pick` (the drag kept; `acting_fields`).
+    `mask_pick` (the drag kept); with `critic_candidates` N > 0, the best by the twin critics' minimum Q of
+    that action and N pick-and-places picked on the observed cloth with drags uniform in [-`critic_drag`,
+    `critic_drag`] per axis (drawn from a stream of `seed`, restarted at each reset; `acting_fields`).
     """
 
     variant: str = "drq"
@@ -53,6 +55,8 @@ class PixelSACConfig(WindowPolicyConfig):
     iql_beta: float = 3.0
     iql_max_weight: float = 100.0
     mask_pick: bool = False
+    critic_candidates: int = 0
+    critic_drag: float = 0.4
     seed: int = 0
 
     def __post_init__(self):
@@ -66,14 +70,16 @@ class PixelSACConfig(WindowPolicyConfig):
         for name in ("terminal_at_stop", "mask_pick"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"pixel_sac {name}={getattr(self, name)!r} must be true or false")
-        self.check_fields(integers={"filters": 1, "feature_dim": 1, "hidden": 1, "augmentations": 1, "shift_pad": 0},
+        self.check_fields(integers={"filters": 1, "feature_dim": 1, "hidden": 1, "augmentations": 1, "shift_pad": 0,
+                                    "critic_candidates": 0, "seed": 0},
                           fractions=("discount", "critic_tau", "encoder_tau", "expectile"),
+                          ranges={"critic_drag": (0.0, 2.0)},
                           positive=("init_temperature", "optimizer_lr", "temperature_lr", "iql_beta",
                                     "iql_max_weight"))
 
     def acting_fields(self) -> tuple[str, ...]:
-        """The projection of the actor's pick onto the observed mask."""
-        return ("mask_pick",)
+        """The projection of the actor's pick onto the observed mask and the critic's choice among candidates."""
+        return ("mask_pick", "critic_candidates", "critic_drag")
 
     # what clothflat's training loop reads
     @property

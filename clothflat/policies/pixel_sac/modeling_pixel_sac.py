@@ -15,7 +15,7 @@ from torch import Tensor, nn
 
 from clothflat.policies.gradients import frozen
 from clothflat.policies.pixel_sac.configuration_pixel_sac import PixelSACConfig
-from clothflat.planning import onto_mask
+from clothflat.planning import mask_candidates, onto_mask
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import batch_images, observed_mask
 from clothflat.policies.planet_clothpick.rssm import mlp_head
 from clothflat.policies.planet_clothpick.world_model import to_model_images
@@ -136,6 +136,7 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
 
     def reset(self):
         self.stopped = False  # an actor never stops early
+        self._acting_rng = torch.Generator().manual_seed(self.config.seed)  # the critic's candidates
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Losses on one-step windows (B, 2): images, `action`, `next.reward`, `action_is_pad` (and `next.stop`,
@@ -241,9 +242,19 @@ class PixelSACPolicy(SafetensorsOnly, PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The actor's mode (1, 4) for the current observation, its pick moved onto the observed cloth mask
-        with `mask_pick`."""
+        with `mask_pick`; with `critic_candidates`, the best by Q of it and that many on-cloth candidates."""
+        c = self.config
         device = next(self.parameters()).device
         batch = {k: v.to(device) for k, v in batch.items() if isinstance(v, Tensor)}
         images = to_model_images(batch_images(batch, ("rgb",)))["rgb"][:, 0]
-        action, _ = self.actor(self.critic.encoder(images), sample=False)
-        return onto_mask(action, observed_mask(batch)) if self.config.mask_pick else action
+        features = self.critic.encoder(images)
+        action, _ = self.actor(features, sample=False)
+        mask = observed_mask(batch)
+        if c.mask_pick:
+            action = onto_mask(action, mask)
+        if c.critic_candidates == 0 or mask is None or not bool(mask.any()):
+            return action
+        candidates = torch.cat([action, mask_candidates(mask.cpu(), c.critic_candidates, c.critic_drag,
+                                                        self._acting_rng).to(action)])
+        q = torch.min(*self.critic.q(features[:1].expand(len(candidates), -1), candidates))
+        return candidates[int(q.argmax())][None]
