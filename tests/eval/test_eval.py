@@ -162,7 +162,7 @@ def test_acting_settings_per_policy_type():
     assert {"population", "views", "stop_nc", "mask_source"} <= set(planet) and not {"deter", "inputs", "head"} & set(planet)
     assert DreamerConfig().acting_fields() == (*planet, "controller", "mask_pick")
     assert SLACConfig().acting_fields() == ("controller", "population", "iterations", "elite_fraction", "mask_pick")
-    assert PixelSACConfig().acting_fields() == ("mask_pick",)
+    assert PixelSACConfig().acting_fields() == ("mask_pick", "critic_candidates", "critic_drag")
 
 
 def test_cli_says_no_checkpoint_at_a_missing_path(tmp_path, capsys):
