@@ -25,14 +25,9 @@ from tqdm import tqdm  # noqa: E402
 
 from clothflat.cli import key_values  # noqa: E402
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.eval.report import spearman  # noqa: E402
 from clothflat.eval.runner import make_actor, select_states  # noqa: E402
 from clothflat.table import print_table  # noqa: E402
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    """Rank correlation (no tie correction: the gains are pixel counts over a scale, the changes continuous)."""
-    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
-    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def first_moves(spec: str, states: str, episodes: int, seed: int, overrides: dict

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clothflat.eval.report import load_results
+from clothflat.eval.report import load_results, paired_differences, paired_episodes
 from clothflat.table import print_table
 
 
@@ -32,9 +32,7 @@ def tiers_against_nothing(result: dict, step: int) -> tuple[list[int], list[int]
 
 def paired(result: dict, base: dict, step: int) -> str:
     """Mean NC difference from `base` at `step` on the states both evaluated, ± its standard error."""
-    by_state = {(base["config"].get("bank_hash"), e["bank_index"]): e for e in base["episodes"]}
-    diff = np.array([e["nc"][step] - by_state[key]["nc"][step] for e in result["episodes"]
-                     if (key := (result["config"].get("bank_hash"), e["bank_index"])) in by_state])
+    diff = paired_differences(paired_episodes(result, base), step)
     if len(diff) < 2:
         return "-"
     return f"{diff.mean():+.3f} ± {diff.std(ddof=1) / np.sqrt(len(diff)):.3f}"

@@ -31,20 +31,12 @@ from tqdm import tqdm  # noqa: E402
 
 from clothflat.data.lerobot_io import observation_to_lerobot  # noqa: E402
 from clothflat.env import ClothFlattenEnv, load_states  # noqa: E402
+from clothflat.eval.report import spearman  # noqa: E402
 from clothflat.eval.runner import make_actor  # noqa: E402
 from clothflat.experts import make_policy  # noqa: E402
 from clothflat.cli import key_values  # noqa: E402
 from clothflat.policies.planet_clothpick.modeling_planet_clothpick import expected_gain  # noqa: E402
 from clothflat.table import print_table  # noqa: E402
-
-
-def ranks(x: np.ndarray) -> np.ndarray:
-    return np.argsort(np.argsort(x, kind="stable"), kind="stable").astype(float)
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    ra, rb = ranks(a), ranks(b)
-    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else 0.0
 
 
 def simulate(env: ClothFlattenEnv, state: dict, candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

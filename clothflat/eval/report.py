@@ -108,23 +108,39 @@ def tier_table(results: list[dict], step: int, paper: bool = False) -> str:
     return markdown_table_rows(["policy", "physics", *groups], rows)
 
 
+def paired_episodes(result: dict, base: dict) -> list[tuple[dict, dict]]:
+    """(episode of `result`, episode of `base`) for each state both evaluated (the same bank and bank index)."""
+    by_state = {(base["config"].get("bank_hash"), e["bank_index"]): e for e in base["episodes"]}
+    return [(e, by_state[key]) for e in result["episodes"]
+            if (key := (result["config"].get("bank_hash"), e["bank_index"])) in by_state]
+
+
+def paired_differences(pairs: list[tuple[dict, dict]], step: int) -> np.ndarray:
+    """Per-state NC differences at `step` of paired episodes (those that reached it)."""
+    return np.array([e["nc"][step] - b["nc"][step] for e, b in pairs if len(e["nc"]) > step])
+
+
 def paired_table(results: list[dict]) -> str:
     """Each result against the first on the states both evaluated (the same bank and bank index): the mean
     per-state difference of NC at each report step, ± its standard error, and how many states were paired."""
     base = results[0]
-    by_state = {(base["config"].get("bank_hash"), e["bank_index"]): e for e in base["episodes"]}
     steps = reported_steps(base["summary"]["all"])
     rows = []
     for r in results[1:]:
-        pairs = [(e, by_state[key]) for e in r["episodes"]
-                 if (key := (r["config"].get("bank_hash"), e["bank_index"])) in by_state]
+        pairs = paired_episodes(r, base)
         cells = []
         for s in steps:
-            diff = np.array([e["nc"][s] - b["nc"][s] for e, b in pairs if len(e["nc"]) > s])
+            diff = paired_differences(pairs, s)
             se = diff.std(ddof=1) / np.sqrt(len(diff)) if len(diff) > 1 else float("nan")
             cells.append(f"{diff.mean():+.3f} ± {se:.3f}" if len(diff) else "-")
         rows.append((str(r["label"]).replace("|", "\\|"), len(pairs), *cells))
     return markdown_table_rows([f"minus {base['label']}", "states", *(f"NC @{s}" for s in steps)], rows)
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Rank correlation of two samples (stable ranks; 0 where either is constant)."""
+    ra, rb = (np.argsort(np.argsort(x, kind="stable"), kind="stable").astype(float) for x in (a, b))
+    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else 0.0
 
 
 def result_physics(result: dict) -> str:
