@@ -20,17 +20,32 @@ BANK_FORMAT_VERSION = "1.0.0"
 # The authors' tier bins on the initial NC (reference section 1); NC outside every bin is untiered (-1).
 DEFAULT_TIER_BINS: tuple[tuple[float, float], ...] = ((0.9, 1.0), (0.65, 0.85), (0.55, 0.65), (0.4, 0.45), (0.0, 0.35))
 UNTIERED = -1
-BANKS = Path(__file__).parent / "banks"  # the packaged banks: 1,000 states each, seed 0, one per physics
+BANKS = Path(__file__).parent / "banks"  # the packaged banks: 1,000 states each, seed 0
 # Task v3 plays v2's states: the same physics and crumple, the cloth centred under the camera; a state is
 # vertex positions on the table, and NC and tiers are measured there, so only the camera's view differs.
 BANK_OF_TASK = {"v3": "v2"}
+# Banks shipped as their recipe (banks/default-<physics>.json: the parameters and the content hash) rather
+# than their 5.8 MB of states, built on first use into the user's cache and checked against that hash: v1's,
+# the bank of clothflat 0.6 (v1 is kept so that old results replay; no recipe of today's uses it).
+BUILT_ON_DEMAND = ("v1",)
+
+
+def bank_cache() -> Path:
+    """Where banks built on demand are kept: $CLOTHFLAT_CACHE/banks, by default ~/.cache/clothflat/banks."""
+    return Path(os.environ.get("CLOTHFLAT_CACHE") or Path.home() / ".cache" / "clothflat") / "banks"
 
 
 def packaged_bank(physics: str = DEFAULT_PHYSICS) -> Path:
-    """The packaged bank of the task `physics` ('v1' and 'v1-fast' share v1's bank; 'v2', 'v3' and their
-    '-fast' twins v2's)."""
+    """The bank file of the task `physics` ('v1' and 'v1-fast' share v1's bank, kept in `bank_cache()`
+    once built; 'v2', 'v3' and their '-fast' twins v2's, packaged)."""
     task = physics_name(physics).split("-")[0]
-    return BANKS / f"default-{BANK_OF_TASK.get(task, task)}.npz"
+    name = f"default-{BANK_OF_TASK.get(task, task)}.npz"
+    return bank_cache() / name if task in BUILT_ON_DEMAND else BANKS / name
+
+
+def bank_recipe(physics: str) -> Path:
+    """The packaged recipe of a bank built on demand (its build parameters and content hash)."""
+    return BANKS / packaged_bank(physics).with_suffix(".json").name
 
 
 def assign_tier(nc: float, bins: tuple[tuple[float, float], ...] = DEFAULT_TIER_BINS) -> int:
@@ -92,7 +107,7 @@ class StateBank:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {**self.meta, "hash": self.content_hash()}
-        tmp = path.with_name(path.name + ".tmp.npz")
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp.npz")  # two writers never share one
         np.savez_compressed(tmp, qpos=self.qpos, initial_nc=self.initial_nc, tier=self.tier, is_eval=self.is_eval,
                             instance=self.instance, meta=np.array(json.dumps(meta)))
         os.replace(tmp, path)
@@ -146,8 +161,24 @@ def build_bank(
         raise ValueError(f"need count >= 1 and 0 <= eval_count <= count, got count={count}, eval_count={eval_count}")
     cloth = cloth or ClothConfig()
     crumple_config = crumple_config or CrumpleConfig.for_physics(cloth.physics)
+    meta = {
+        "format_version": BANK_FORMAT_VERSION,
+        "seed": seed,
+        "count": count,
+        "eval_count": eval_count,
+        "tier_bins": [list(b) for b in bins],
+        "physics": cloth.physics,
+        "cloth": cloth.to_dict(),
+        "crumple": crumple_config.to_dict(),
+    }
+    return _bank_from_parameters(meta, workers, progress)
+
+
+def _bank_from_parameters(meta: dict, workers: int, progress: bool) -> StateBank:
+    """Crumple the instances a bank's parameters describe, assign their tiers and reserve the eval split."""
+    count, seed = meta["count"], meta["seed"]
     chunks = [list(range(i, min(i + 10, count))) for i in range(0, count, 10)]
-    jobs = [(c, seed, cloth.to_dict(), crumple_config.to_dict()) for c in chunks]
+    jobs = [(c, seed, meta["cloth"], meta["crumple"]) for c in chunks]
     results: list[tuple[np.ndarray, float]] = []
     bar = tqdm(total=count, desc="crumpling", unit="state", disable=not progress)
     if workers > 1:
@@ -162,19 +193,39 @@ def build_bank(
             bar.update(len(part))
     bar.close()
     nc = np.array([r[1] for r in results])
+    bins = tuple(tuple(b) for b in meta["tier_bins"])
     tier = np.array([assign_tier(x, bins) for x in nc], dtype=np.int64)
-    meta = {
-        "format_version": BANK_FORMAT_VERSION,
-        "seed": seed,
-        "count": count,
-        "eval_count": eval_count,
-        "tier_bins": [list(b) for b in bins],
-        "physics": cloth.physics,
-        "cloth": cloth.to_dict(),
-        "crumple": crumple_config.to_dict(),
-    }
-    return StateBank(np.stack([r[0] for r in results]), nc, tier, stratified_eval(tier, eval_count),
-                     np.arange(count), meta)
+    return StateBank(np.stack([r[0] for r in results]), nc, tier, stratified_eval(tier, meta["eval_count"]),
+                     np.arange(count), {k: v for k, v in meta.items() if k != "hash"})
+
+
+def rebuild_bank(recipe: str | Path, out: str | Path, workers: int = 1, progress: bool = True) -> StateBank:
+    """Build the bank a recipe file (a bank's parameters and content hash, JSON) describes and save it to
+    `out`, refusing, without writing, a result whose hash differs from the recorded one."""
+    recipe = Path(recipe)
+    try:
+        meta = json.loads(recipe.read_text())
+        missing = [k for k in ("seed", "count", "eval_count", "tier_bins", "cloth", "crumple", "hash") if k not in meta]
+    except (OSError, ValueError) as err:
+        raise ValueError(f"bank recipe {recipe} is unreadable: {err}") from err
+    if missing:
+        raise ValueError(f"bank recipe {recipe} lacks {', '.join(missing)}")
+    bank = _bank_from_parameters(meta, workers, progress)
+    if (built := bank.content_hash()) != meta["hash"]:
+        raise ValueError(f"the bank rebuilt from {recipe} has hash {built[:12]}, not the recorded "
+                         f"{meta['hash'][:12]}: this MuJoCo or NumPy crumples differently; nothing was written")
+    bank.save(out)
+    return bank
+
+
+def bank_file(physics: str = DEFAULT_PHYSICS) -> Path:
+    """The bank file of `physics`, built first (a few minutes) when it is one of BUILT_ON_DEMAND and absent."""
+    path = packaged_bank(physics)
+    if not path.exists() and physics_name(physics).split("-")[0] in BUILT_ON_DEMAND:
+        print(f"building the state bank of physics {physics} from {bank_recipe(physics).name} into {path} "
+              "(once; 1,000 states, a few minutes)", flush=True)
+        rebuild_bank(bank_recipe(physics), path, workers=min(4, os.cpu_count() or 1))
+    return path
 
 
 def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
@@ -193,11 +244,11 @@ def stratified_eval(tier: np.ndarray, eval_count: int) -> np.ndarray:
 
 def load_states(name: str = "eval", physics: str = DEFAULT_PHYSICS) -> StateBank:
     """A bank by name: 'eval', 'dev' or 'all' of the bank shipped with clothflat for `physics` (1,000
-    states built from seed 0 at that physics), or the path of a bank file (all of it), or `PATH:eval` /
+    states built from seed 0 at that physics; v1's built on first use), or the path of a bank file (all of it), or `PATH:eval` /
     `PATH:dev` for a split of a bank file (e.g. the eval states of a bank built with `clothflat states
     build --seed ...`)."""
     if name in ("eval", "dev", "all"):
-        return StateBank.load(packaged_bank(physics)).split(name)
+        return StateBank.load(bank_file(physics)).split(name)
     path, _, split = str(name).rpartition(":")
     if path and split in ("eval", "dev", "all"):
         return StateBank.load(path).split(split)

@@ -1,3 +1,4 @@
+import hashlib
 import json
 
 import numpy as np
@@ -5,7 +6,9 @@ import pytest
 
 from clothflat.cli import main
 from clothflat.env import ClothConfig, CrumpleConfig, build_bank, load_states
-from clothflat.env.states import DEFAULT_TIER_BINS, StateBank, _make_instances, assign_tier, stratified_eval
+from clothflat.env import states
+from clothflat.env.states import (BANKS, DEFAULT_TIER_BINS, StateBank, _make_instances, assign_tier, bank_cache,
+                                   bank_recipe, packaged_bank, rebuild_bank, stratified_eval)
 
 
 @pytest.fixture(scope="module")
@@ -25,18 +28,51 @@ def test_eval_bank_is_stratified_and_each_nc_is_inside_its_tier_bin(env):
         assert lo <= info["nc"] <= hi
 
 
-@pytest.mark.parametrize("physics", ["v2", "v1"])
-def test_packaged_bank_reproduces_from_its_seed_byte_for_byte(physics):
-    """Each physics has its bank, made by today's code from seed 0 (v1's: the bank of clothflat 0.6, so v1
-    simulates exactly what it did before v2 existed)."""
-    bank = load_states("eval", physics)
+# sha256 of the positions of instances 0 and 57 in clothflat 0.6's v1 bank (the packaged file until 0.9)
+V1_STATE_DIGESTS = {0: "d949b34b25ed70f7949b90397e67b372316ef1e41a5f729aa2dafe790aef43c8",
+                    57: "7e00e3332cfcfe41c536934803d1b146b1ab6759d836a94c9190c5450eb09c58"}
+
+
+def test_packaged_bank_reproduces_from_its_seed_byte_for_byte():
+    """v2's bank (played by tasks v2 and v3) is what today's code makes from seed 0."""
+    bank = load_states("eval", "v2")
     meta = bank.meta
-    assert meta.get("physics", "v1") == physics and ClothConfig.from_record(meta["cloth"]).physics == physics
-    assert meta["crumple"] == CrumpleConfig.for_physics(physics).to_dict()
+    assert meta["physics"] == "v2" and ClothConfig.from_record(meta["cloth"]).physics == "v2"
+    assert meta["crumple"] == CrumpleConfig.for_physics("v2").to_dict()
     picks = [0, 57]
     rebuilt = _make_instances(([int(bank.instance[i]) for i in picks], meta["seed"], meta["cloth"], meta["crumple"]))
     for (qpos, nc), i in zip(rebuilt, picks):
         assert qpos.tobytes() == bank.qpos[i].tobytes() and nc == bank.initial_nc[i]
+
+
+def test_v1_recipe_crumples_the_states_of_clothflat_06_byte_for_byte():
+    """v1's bank ships as its recipe; today's code crumples from it exactly the states v1 had."""
+    meta = json.loads(bank_recipe("v1").read_text())
+    assert packaged_bank("v1").parent == bank_cache() and not (BANKS / "default-v1.npz").exists()
+    assert ClothConfig.from_record(meta["cloth"]).physics == "v1"
+    assert meta["crumple"] == CrumpleConfig.for_physics("v1").to_dict()
+    rebuilt = _make_instances((list(V1_STATE_DIGESTS), meta["seed"], meta["cloth"], meta["crumple"]))
+    assert {i: hashlib.sha256(q.tobytes()).hexdigest() for i, (q, _) in zip(V1_STATE_DIGESTS, rebuilt)} == V1_STATE_DIGESTS
+
+
+def test_a_bank_built_on_demand_is_built_once_from_its_recipe_and_checked(tmp_path, monkeypatch):
+    tiny = build_bank(count=6, eval_count=2, seed=3, cloth=ClothConfig.for_physics("v1-fast"), progress=False)
+    tiny.save(tmp_path / "made.npz")
+    recipe = tmp_path / "default-v1.json"
+    recipe.write_text(json.dumps(tiny.meta))
+    monkeypatch.setenv("CLOTHFLAT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(states, "bank_recipe", lambda physics: recipe)
+    built = load_states("all", "v1")  # absent from the cache: built from the recipe
+    assert (tmp_path / "cache" / "banks" / "default-v1.npz").is_file() and built.meta["hash"] == tiny.meta["hash"]
+    assert np.array_equal(built.qpos, tiny.qpos) and len(load_states("eval", "v1")) == 2
+    recipe.write_text(json.dumps({**tiny.meta, "hash": "0" * 64}))
+    assert load_states("all", "v1").meta["hash"] == tiny.meta["hash"]  # built once: the cached file is read
+    with pytest.raises(ValueError, match="not the recorded 0{12}: .*nothing was written"):
+        rebuild_bank(recipe, tmp_path / "again.npz")
+    assert not (tmp_path / "again.npz").exists()
+    recipe.write_text(json.dumps({k: v for k, v in tiny.meta.items() if k != "crumple"}))
+    with pytest.raises(ValueError, match="lacks crumple"):
+        rebuild_bank(recipe, tmp_path / "again.npz")
 
 
 def test_bank_round_trip_and_damage_detection(small_bank, tmp_path):

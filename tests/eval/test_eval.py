@@ -10,7 +10,7 @@ import torch
 
 from clothflat.cli import main
 from clothflat.cluster import init_ray
-from clothflat.env import load_states
+from clothflat.env import ClothConfig, build_bank, load_states
 from clothflat.eval.evaluate import evaluate, write_result
 from clothflat.eval.paper import PAPER_TABLE2
 from clothflat.eval.report import markdown_table, paper_cell, summarise
@@ -188,14 +188,16 @@ def test_a_split_of_a_bank_file_by_suffix(tmp_path):
     assert len(load_states(str(path))) == len(bank)
 
 
-def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it():
+def test_evaluation_runs_at_the_physics_it_is_asked_for_and_records_it(tmp_path):
     default = evaluate("mask-random", episodes=2, steps=2)
     fast = evaluate("mask-random", episodes=2, steps=2, physics="v3-fast")
     assert default["config"]["physics"] == default["config"]["task"] == "v3" and fast["config"]["physics"] == "v3-fast"
     assert default["config"]["framing"] == "paper"
     assert default["config"]["bank_hash"] == fast["config"]["bank_hash"]  # v2's bank serves both
-    old = evaluate("mask-random", episodes=2, steps=2, physics="safe")  # the legacy name of v1
-    assert old["config"]["physics"] == "v1" and old["config"]["bank_hash"] != default["config"]["bank_hash"]
+    v1_states = build_bank(count=2, eval_count=2, cloth=ClothConfig.for_physics("v1"), progress=False)
+    path = str(v1_states.save(tmp_path / "v1.npz"))  # (v1's own bank is built on first use: minutes)
+    old = evaluate("mask-random", states=path, steps=2, physics="safe")  # the legacy name of v1
+    assert old["config"]["physics"] == "v1" and old["config"]["bank_hash"] == v1_states.meta["hash"]
     # the same seeded actions from the same states end differently under the other physics
     assert [e["nc"] for e in default["episodes"]] != [e["nc"] for e in fast["episodes"]]
     with pytest.raises(ValueError, match="'quick'"):
