@@ -166,6 +166,7 @@ def plot_results(results: list[dict], path: Path) -> Path:
     fig, axes = plt.subplots(2, len(groups) + 1, figsize=(3.2 * (len(groups) + 1), 5.5), squeeze=False)
     tab20 = plt.get_cmap("tab20").colors  # (dark, light) pairs: the 10 dark hues first, then the light ones
     colours = tab20[::2] + tab20[1::2]  # distinct lines for up to 20 results (tab10 repeats after 10)
+    styles = ("-", "--", ":")  # the light hues dashed, and a result past the 20th dotted, so none share a look
     for col, tier in enumerate([*groups, None]):
         for i, r in enumerate(results):
             eps = [e for e in r["episodes"] if tier is None or e["tier"] == tier]
@@ -173,7 +174,7 @@ def plot_results(results: list[dict], path: Path) -> Path:
                 continue
             for row, key in enumerate(("nc", "ni")):
                 axes[row, col].plot(np.mean([e[key] for e in eps], axis=0), label=r["label"],
-                                    color=colours[i % 20])
+                                    color=colours[i % 20], linestyle=styles[i // 10 % 3])
         axes[0, col].set_title("all tiers" if tier is None else f"tier {tier}")
         axes[1, col].set_xlabel("step")
         for row in range(2):
