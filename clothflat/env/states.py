@@ -35,12 +35,17 @@ def bank_cache() -> Path:
     return Path(os.environ.get("CLOTHFLAT_CACHE") or Path.home() / ".cache" / "clothflat") / "banks"
 
 
+def _bank_physics(physics: str) -> str:
+    """The physics whose bank the task `physics` plays ('v1-fast' -> 'v1', 'v3' -> 'v2')."""
+    task = physics_name(physics).split("-")[0]
+    return BANK_OF_TASK.get(task, task)
+
+
 def packaged_bank(physics: str = DEFAULT_PHYSICS) -> Path:
     """The bank file of the task `physics` ('v1' and 'v1-fast' share v1's bank, kept in `bank_cache()`
     once built; 'v2', 'v3' and their '-fast' twins v2's, packaged)."""
-    task = physics_name(physics).split("-")[0]
-    name = f"default-{BANK_OF_TASK.get(task, task)}.npz"
-    return bank_cache() / name if task in BUILT_ON_DEMAND else BANKS / name
+    bank = _bank_physics(physics)
+    return (bank_cache() if bank in BUILT_ON_DEMAND else BANKS) / f"default-{bank}.npz"
 
 
 def bank_recipe(physics: str) -> Path:
@@ -221,7 +226,7 @@ def rebuild_bank(recipe: str | Path, out: str | Path, workers: int = 1, progress
 def bank_file(physics: str = DEFAULT_PHYSICS) -> Path:
     """The bank file of `physics`, built first (a few minutes) when it is one of BUILT_ON_DEMAND and absent."""
     path = packaged_bank(physics)
-    if not path.exists() and physics_name(physics).split("-")[0] in BUILT_ON_DEMAND:
+    if not path.exists() and _bank_physics(physics) in BUILT_ON_DEMAND:
         print(f"building the state bank of physics {physics} from {bank_recipe(physics).name} into {path} "
               "(once; 1,000 states, a few minutes)", flush=True)
         rebuild_bank(bank_recipe(physics), path, workers=min(4, os.cpu_count() or 1))
